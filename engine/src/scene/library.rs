@@ -1,0 +1,197 @@
+//! A whole asset folder: generation of the standard set from a seed, the
+//! `index.json` that lists it, and lookup by id.
+//!
+//! Layout: `index.json`, `mugs/<id>.{obj,json}`, `racks/<id>.{obj,json}`.
+
+use std::path::{Path, PathBuf};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::scene::SceneError;
+use crate::scene::asset::{ASSET_FORMAT, Mug, Rack, write_file};
+use crate::scene::mug::{HandleShape, MugRegion, MugSplit};
+use crate::scene::rack::standard_racks;
+
+/// The paper's protocol: 10 training mugs, 5 unseen test mugs.
+pub const DEFAULT_TRAIN_MUGS: usize = 10;
+pub const DEFAULT_UNSEEN_MUGS: usize = 5;
+/// Default generator seed of the committed `assets/`.
+pub const DEFAULT_SEED: u64 = 2024;
+
+/// RNG stream offset of unseen mugs, so adding training mugs never changes them.
+const UNSEEN_STREAM: u64 = 1 << 32;
+
+/// `index.json`: what the folder holds and how it was made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Index {
+    pub format: u32,
+    pub seed: u64,
+    pub mugs: Vec<IndexEntry>,
+    pub racks: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IndexEntry {
+    pub id: String,
+    pub split: MugSplit,
+}
+
+/// All assets of a folder, loaded and ready for queries.
+#[derive(Debug, Clone)]
+pub struct AssetLibrary {
+    pub root: PathBuf,
+    pub seed: u64,
+    pub mugs: Vec<Mug>,
+    pub racks: Vec<Rack>,
+}
+
+/// Id of the `i`-th mug of a split.
+pub fn mug_id(split: MugSplit, i: usize) -> String {
+    match split {
+        MugSplit::Train => format!("mug_train_{i:03}"),
+        MugSplit::Unseen => format!("mug_unseen_{i:03}"),
+        MugSplit::User => format!("mug_user_{i:03}"),
+    }
+}
+
+/// Generate one procedural mug of a split. Each mug has its own RNG stream of
+/// the seed, so mug `i` is the same whatever the number of mugs generated.
+pub fn generate_mug(seed: u64, split: MugSplit, i: usize) -> Result<Mug, SceneError> {
+    let (region, stream) = match split {
+        MugSplit::Unseen => (MugRegion::UNSEEN, UNSEEN_STREAM + i as u64),
+        _ => (MugRegion::TRAIN, i as u64),
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream);
+    let shape = HandleShape::ALL[i % HandleShape::ALL.len()];
+    let params = region.sample(shape, &mut rng);
+    Mug::generate(&mug_id(split, i), split, &params)
+}
+
+impl AssetLibrary {
+    /// Generate the standard set in memory (no files).
+    pub fn generate(seed: u64, train: usize, unseen: usize) -> Result<AssetLibrary, SceneError> {
+        let mut mugs = Vec::with_capacity(train + unseen);
+        for i in 0..train {
+            mugs.push(generate_mug(seed, MugSplit::Train, i)?);
+        }
+        for i in 0..unseen {
+            mugs.push(generate_mug(seed, MugSplit::Unseen, i)?);
+        }
+        let racks = standard_racks()
+            .iter()
+            .map(Rack::generate)
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(AssetLibrary {
+            root: PathBuf::new(),
+            seed,
+            mugs,
+            racks,
+        })
+    }
+
+    /// Write every asset and `index.json` under `root`. Returns the files written.
+    pub fn write(&self, root: &Path) -> Result<Vec<PathBuf>, SceneError> {
+        let mut files = Vec::new();
+        for m in &self.mugs {
+            files.extend(m.write(&root.join("mugs"))?);
+        }
+        for r in &self.racks {
+            files.extend(r.write(&root.join("racks"))?);
+        }
+        let index = Index {
+            format: ASSET_FORMAT,
+            seed: self.seed,
+            mugs: self
+                .mugs
+                .iter()
+                .map(|m| IndexEntry {
+                    id: m.meta.id.clone(),
+                    split: m.meta.split,
+                })
+                .collect(),
+            racks: self.racks.iter().map(|r| r.meta.id.clone()).collect(),
+        };
+        let path = root.join("index.json");
+        let mut text = serde_json::to_string_pretty(&index).expect("index serialises");
+        text.push('\n');
+        write_file(&path, text.as_bytes())?;
+        files.push(path);
+        Ok(files)
+    }
+
+    /// Load a folder written by [`AssetLibrary::write`].
+    pub fn load(root: &Path) -> Result<AssetLibrary, SceneError> {
+        let index_path = root.join("index.json");
+        let text = std::fs::read_to_string(&index_path).map_err(|source| match source.kind() {
+            std::io::ErrorKind::NotFound => SceneError::MissingFile {
+                path: index_path.clone(),
+                hint: "point --assets at a folder made by `lhgd assets --out <dir>`",
+            },
+            _ => SceneError::Io {
+                path: index_path.clone(),
+                source,
+            },
+        })?;
+        let index: Index = serde_json::from_str(&text).map_err(|e| SceneError::Json {
+            path: index_path.clone(),
+            message: e.to_string(),
+        })?;
+        if index.format != ASSET_FORMAT {
+            return Err(SceneError::Format {
+                path: index_path,
+                found: index.format,
+                expected: ASSET_FORMAT,
+            });
+        }
+        let mugs = index
+            .mugs
+            .iter()
+            .map(|e| Mug::load(&root.join("mugs").join(format!("{}.json", e.id))))
+            .collect::<Result<Vec<_>, _>>()?;
+        let racks = index
+            .racks
+            .iter()
+            .map(|id| Rack::load(&root.join("racks").join(format!("{id}.json"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(AssetLibrary {
+            root: root.to_path_buf(),
+            seed: index.seed,
+            mugs,
+            racks,
+        })
+    }
+
+    /// The mug with this id, or an error listing the valid ones.
+    pub fn mug(&self, id: &str) -> Result<&Mug, SceneError> {
+        self.mugs
+            .iter()
+            .find(|m| m.meta.id == id)
+            .ok_or_else(|| SceneError::UnknownAsset {
+                kind: "mug",
+                id: id.into(),
+                valid: self.mugs.iter().map(|m| m.meta.id.clone()).collect(),
+            })
+    }
+
+    /// The rack with this id, or an error listing the valid ones.
+    pub fn rack(&self, id: &str) -> Result<&Rack, SceneError> {
+        self.racks
+            .iter()
+            .find(|r| r.meta.id == id)
+            .ok_or_else(|| SceneError::UnknownAsset {
+                kind: "rack",
+                id: id.into(),
+                valid: self.racks.iter().map(|r| r.meta.id.clone()).collect(),
+            })
+    }
+
+    /// Mugs of one split.
+    pub fn split(&self, split: MugSplit) -> impl Iterator<Item = &Mug> {
+        self.mugs.iter().filter(move |m| m.meta.split == split)
+    }
+}

@@ -1,0 +1,303 @@
+//! Solids as unions of convex parts: exact overlap (parry GJK/EPA per part
+//! pair behind an AABB broad phase), point containment, and voxel occupancy.
+//!
+//! Procedural assets emit their decomposition exactly (each part is the hull
+//! of mesh vertices they already own, DESIGN §7), so the solid and the mesh
+//! agree to the chord error of the tessellation.
+
+use parry3d::query;
+use parry3d::shape::ConvexPolyhedron;
+
+use crate::geometry::{Pose, Real, Vec3};
+
+/// One convex piece of a solid, in the asset's frame.
+#[derive(Clone)]
+pub struct ConvexPart {
+    pub hull: ConvexPolyhedron,
+    /// Outward face planes `(n, d)`: inside ⇔ n·p ≤ d for all planes.
+    planes: Vec<(Vec3, Real)>,
+    /// Local AABB centre and half-extents.
+    centre: Vec3,
+    half: Vec3,
+}
+
+impl std::fmt::Debug for ConvexPart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ConvexPart")
+            .field("points", &self.hull.points().len())
+            .field("faces", &self.planes.len())
+            .finish()
+    }
+}
+
+impl ConvexPart {
+    /// The convex hull of `points`; `None` if they are degenerate (flat or too few).
+    pub fn from_points(points: &[Vec3]) -> Option<ConvexPart> {
+        let hull = ConvexPolyhedron::from_convex_hull(points)?;
+        let pts = hull.points();
+        let adj = hull.vertices_adj_to_face();
+        let planes: Vec<(Vec3, Real)> = hull
+            .faces()
+            .iter()
+            .map(|f| {
+                let p = pts[adj[f.first_vertex_or_edge as usize] as usize];
+                (f.normal, f.normal.dot(p))
+            })
+            .collect();
+        let (lo, hi) = pts.iter().fold(
+            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
+        Some(ConvexPart {
+            hull,
+            planes,
+            centre: (lo + hi) * 0.5,
+            half: (hi - lo) * 0.5,
+        })
+    }
+
+    /// Hull vertices (local frame).
+    pub fn points(&self) -> &[Vec3] {
+        self.hull.points()
+    }
+
+    /// Whether a local-frame point lies inside (within `margin` metres outside counts as inside).
+    pub fn contains(&self, p: Vec3, margin: Real) -> bool {
+        self.planes.iter().all(|&(n, d)| n.dot(p) <= d + margin)
+    }
+
+    /// World AABB `(centre, half)` of this part placed at `pose`.
+    fn world_box(&self, pose: &Pose) -> (Vec3, Vec3) {
+        let m = crate::geometry::Mat3::from_quat(pose.rotation);
+        let abs = crate::geometry::Mat3::from_cols(m.x_axis.abs(), m.y_axis.abs(), m.z_axis.abs());
+        (pose.transform_point(self.centre), abs * self.half)
+    }
+}
+
+/// A rigid solid: the union of its convex parts.
+#[derive(Debug, Clone)]
+pub struct Solid {
+    pub parts: Vec<ConvexPart>,
+}
+
+/// The deepest interpenetration found between two solids.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Penetration {
+    /// Penetration depth in metres (> 0 means the solids overlap).
+    pub depth: Real,
+    /// Indices of the deepest pair of parts.
+    pub parts: (usize, usize),
+}
+
+impl Solid {
+    /// Local bounds `(min, max)` over all parts.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        self.parts.iter().fold(
+            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(p.centre - p.half), hi.max(p.centre + p.half)),
+        )
+    }
+
+    /// Is the local point inside any part?
+    pub fn contains(&self, p: Vec3, margin: Real) -> bool {
+        self.parts.iter().any(|part| {
+            (p - part.centre)
+                .abs()
+                .cmple(part.half + Vec3::splat(margin))
+                .all()
+                && part.contains(p, margin)
+        })
+    }
+
+    /// Deepest penetration between `self` at `pose_a` and `other` at `pose_b`,
+    /// or `None` when no pair of parts touches.
+    pub fn penetration(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose) -> Option<Penetration> {
+        let boxes_b: Vec<(Vec3, Vec3)> = other.parts.iter().map(|p| p.world_box(pose_b)).collect();
+        let mut best: Option<Penetration> = None;
+        for (i, pa) in self.parts.iter().enumerate() {
+            let (ca, ha) = pa.world_box(pose_a);
+            for (j, pb) in other.parts.iter().enumerate() {
+                let (cb, hb) = boxes_b[j];
+                if ((ca - cb).abs() - (ha + hb)).max_element() > 0.0 {
+                    continue; // AABBs apart: the parts cannot touch.
+                }
+                // Convex–convex contact never reports `Unsupported`; treat it as no contact anyway.
+                let Ok(Some(c)) = query::contact(pose_a, &pa.hull, pose_b, &pb.hull, 0.0) else {
+                    continue;
+                };
+                let depth = -c.dist;
+                if depth > 0.0 && best.is_none_or(|b| depth > b.depth) {
+                    best = Some(Penetration { depth, parts: (i, j) });
+                }
+            }
+        }
+        best
+    }
+
+    /// Do the solids interpenetrate deeper than `tol` metres?
+    pub fn overlaps(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose, tol: Real) -> bool {
+        self.penetration(pose_a, other, pose_b)
+            .is_some_and(|p| p.depth > tol)
+    }
+
+    /// Occupancy on a regular grid of cell size `cell` covering the solid.
+    pub fn voxelize(&self, cell: Real) -> VoxelGrid {
+        VoxelGrid::from_solid(self, cell)
+    }
+}
+
+/// A boolean occupancy grid in an asset's frame: cell (i, j, k) is occupied
+/// when its centre lies inside the solid. Used for volume queries (C_GDC).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoxelGrid {
+    /// Centre of cell (0, 0, 0).
+    pub origin: Vec3,
+    pub cell: Real,
+    pub dims: [usize; 3],
+    bits: Vec<u64>,
+    occupied: usize,
+}
+
+impl VoxelGrid {
+    fn from_solid(solid: &Solid, cell: Real) -> VoxelGrid {
+        assert!(cell > 0.0, "voxel cell size must be positive");
+        let (lo, hi) = solid.bounds();
+        let dims = [0, 1, 2].map(|a| (((hi[a] - lo[a]) / cell).ceil() as usize).max(1));
+        let origin = lo + Vec3::splat(cell * 0.5);
+        let n = dims[0] * dims[1] * dims[2];
+        let mut grid = VoxelGrid {
+            origin,
+            cell,
+            dims,
+            bits: vec![0; n.div_ceil(64)],
+            occupied: 0,
+        };
+        // Per part, only the cells inside its AABB are tested.
+        for part in &solid.parts {
+            let plo = part.centre - part.half;
+            let phi = part.centre + part.half;
+            let range = |a: usize| {
+                let i0 = (((plo[a] - origin[a]) / cell).floor().max(0.0)) as usize;
+                let i1 = ((((phi[a] - origin[a]) / cell).ceil()) as usize).min(dims[a] - 1);
+                i0..=i1
+            };
+            for k in range(2) {
+                for j in range(1) {
+                    for i in range(0) {
+                        let idx = grid.index([i, j, k]);
+                        if grid.bits[idx / 64] >> (idx % 64) & 1 == 1 {
+                            continue;
+                        }
+                        if part.contains(grid.centre([i, j, k]), 0.0) {
+                            grid.bits[idx / 64] |= 1 << (idx % 64);
+                            grid.occupied += 1;
+                        }
+                    }
+                }
+            }
+        }
+        grid
+    }
+
+    fn index(&self, [i, j, k]: [usize; 3]) -> usize {
+        (k * self.dims[1] + j) * self.dims[0] + i
+    }
+
+    /// Centre of a cell in the asset frame.
+    pub fn centre(&self, [i, j, k]: [usize; 3]) -> Vec3 {
+        self.origin + Vec3::new(i as Real, j as Real, k as Real) * self.cell
+    }
+
+    /// Number of occupied cells.
+    pub fn occupied_count(&self) -> usize {
+        self.occupied
+    }
+
+    /// Occupied volume in m³.
+    pub fn volume(&self) -> Real {
+        self.occupied as Real * self.cell.powi(3)
+    }
+
+    /// Is the cell containing the local point `p` occupied? (false outside the grid)
+    pub fn occupied_at(&self, p: Vec3) -> bool {
+        let f = (p - self.origin) / self.cell + Vec3::splat(0.5);
+        if f.min_element() < 0.0 {
+            return false;
+        }
+        let ijk = [f.x as usize, f.y as usize, f.z as usize];
+        if (0..3).any(|a| ijk[a] >= self.dims[a]) {
+            return false;
+        }
+        let idx = self.index(ijk);
+        self.bits[idx / 64] >> (idx % 64) & 1 == 1
+    }
+
+    /// Centres of all occupied cells (asset frame).
+    pub fn occupied_centres(&self) -> Vec<Vec3> {
+        let mut out = Vec::with_capacity(self.occupied);
+        for k in 0..self.dims[2] {
+            for j in 0..self.dims[1] {
+                for i in 0..self.dims[0] {
+                    let idx = self.index([i, j, k]);
+                    if self.bits[idx / 64] >> (idx % 64) & 1 == 1 {
+                        out.push(self.centre([i, j, k]));
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{pose, so3_exp};
+
+    fn cube(half: Real) -> Solid {
+        let pts: Vec<Vec3> = (0..8)
+            .map(|i| {
+                Vec3::new(
+                    if i & 1 == 0 { -half } else { half },
+                    if i & 2 == 0 { -half } else { half },
+                    if i & 4 == 0 { -half } else { half },
+                )
+            })
+            .collect();
+        Solid {
+            parts: vec![ConvexPart::from_points(&pts).unwrap()],
+        }
+    }
+
+    #[test]
+    fn penetration_depth_of_two_cubes_is_the_overlap() {
+        let a = cube(0.05);
+        let pa = Pose::IDENTITY;
+        // Cubes of side 0.1 with centres 0.097 apart along x overlap by 3 mm.
+        let pb = pose(crate::geometry::Rot::IDENTITY, Vec3::new(0.097, 0.0, 0.0));
+        let p = a.penetration(&pa, &a, &pb).expect("overlap");
+        assert!((p.depth - 0.003).abs() < 1e-5, "depth {}", p.depth);
+        assert!(a.overlaps(&pa, &a, &pb, 0.0005));
+        assert!(!a.overlaps(&pa, &a, &pb, 0.004));
+        let apart = pose(so3_exp(Vec3::new(0.3, 0.2, 0.1)), Vec3::new(0.3, 0.0, 0.0));
+        assert!(a.penetration(&pa, &a, &apart).is_none());
+    }
+
+    #[test]
+    fn voxel_volume_matches_the_cube() {
+        let s = cube(0.05);
+        let g = s.voxelize(0.002);
+        assert!((g.volume() - 0.001).abs() / 0.001 < 0.02, "{}", g.volume());
+        assert!(g.occupied_at(Vec3::ZERO));
+        assert!(!g.occupied_at(Vec3::new(0.06, 0.0, 0.0)));
+        assert_eq!(g.occupied_centres().len(), g.occupied_count());
+    }
+
+    #[test]
+    fn containment_uses_face_planes() {
+        let s = cube(0.05);
+        assert!(s.contains(Vec3::new(0.049, -0.049, 0.0), 0.0));
+        assert!(!s.contains(Vec3::new(0.051, 0.0, 0.0), 0.0));
+        assert!(s.contains(Vec3::new(0.051, 0.0, 0.0), 0.002));
+    }
+}

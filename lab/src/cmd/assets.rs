@@ -1,0 +1,123 @@
+//! `lhgd assets`: generate the procedural mugs and racks and write them.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::scene::mug::MugSplit;
+
+use crate::table;
+
+/// Generate `train` + `unseen` mugs and the five racks from `seed`, write them under `out`,
+/// and return the summary table.
+pub fn run(out: &Path, seed: u64, train: usize, unseen: usize) -> Result<String> {
+    let lib = AssetLibrary::generate(seed, train, unseen).context("generating assets")?;
+    let files = lib
+        .write(out)
+        .with_context(|| format!("writing assets to {}", out.display()))?;
+    Ok(format!(
+        "{}\n{}\nwrote {} files to {} (seed {seed})\n",
+        mug_table(&lib),
+        rack_table(&lib),
+        files.len(),
+        out.display()
+    ))
+}
+
+/// One row per mug: split, shape, dimensions, mesh and solid statistics.
+pub fn mug_table(lib: &AssetLibrary) -> String {
+    let mut rows = vec![
+        [
+            "mug",
+            "split",
+            "handle",
+            "r mm",
+            "h mm",
+            "wall mm",
+            "taper",
+            "reach mm",
+            "opening mm",
+            "mass g",
+            "tris",
+            "parts",
+            "volume ml",
+            "watertight",
+        ]
+        .map(String::from)
+        .to_vec(),
+    ];
+    for m in &lib.mugs {
+        let Some(p) = &m.meta.params else { continue };
+        rows.push(vec![
+            m.meta.id.clone(),
+            match m.meta.split {
+                MugSplit::Train => "train",
+                MugSplit::Unseen => "unseen",
+                MugSplit::User => "user",
+            }
+            .into(),
+            p.handle_shape.name().into(),
+            format!("{:.1}", p.radius * 1e3),
+            format!("{:.1}", p.height * 1e3),
+            format!("{:.1}", p.wall * 1e3),
+            format!("{:.2}", p.taper),
+            format!("{:.1}", p.handle_reach * 1e3),
+            m.meta
+                .handle_opening
+                .map_or("-".into(), |o| format!("{:.1}", 2e3 * o.clearance)),
+            format!("{:.0}", m.meta.mass * 1e3),
+            m.mesh.triangles.len().to_string(),
+            m.solid.parts.len().to_string(),
+            format!("{:.1}", m.voxels.volume() * 1e6),
+            if m.mesh.closure().is_watertight() {
+                "yes"
+            } else {
+                "NO"
+            }
+            .into(),
+        ]);
+    }
+    table::format(&rows)
+}
+
+/// One row per hook of every rack.
+pub fn rack_table(lib: &AssetLibrary) -> String {
+    let mut rows = vec![
+        [
+            "rack",
+            "hook",
+            "height mm",
+            "length mm",
+            "tilt°",
+            "bend°",
+            "section",
+            "tris",
+            "parts",
+        ]
+        .map(String::from)
+        .to_vec(),
+    ];
+    for r in &lib.racks {
+        for h in &r.meta.params.hooks {
+            rows.push(vec![
+                r.meta.id.clone(),
+                h.label.clone(),
+                format!("{:.0}", h.height * 1e3),
+                format!("{:.0}", h.length * 1e3),
+                format!("{:.0}", h.tilt_deg),
+                format!("{:.0}", h.bend_deg),
+                match h.section {
+                    lhgd_engine::scene::rack::Section::Round { radius } => {
+                        format!("round r={:.1}mm", radius * 1e3)
+                    }
+                    lhgd_engine::scene::rack::Section::Rect { width, thickness } => {
+                        format!("rect {:.0}x{:.0}mm", width * 1e3, thickness * 1e3)
+                    }
+                },
+                r.mesh.triangles.len().to_string(),
+                r.solid.parts.len().to_string(),
+            ]);
+        }
+    }
+    table::format(&rows)
+}

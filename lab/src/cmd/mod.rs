@@ -1,0 +1,4 @@
+//! One module per `lhgd` subcommand.
+
+pub mod assets;
+pub mod show_scene;
