@@ -432,9 +432,11 @@ impl Mug {
             ..Default::default()
         };
         let decomposition =
-            parry3d::transformation::vhacd::VHACD::decompose(&params, &mesh.vertices, &mesh.triangles, false);
+            parry3d::transformation::vhacd::VHACD::decompose(&params, &mesh.vertices, &mesh.triangles, true);
+        // Hulls of the mesh triangles each part covers, not of its voxels: voxel
+        // hulls bulge by up to a voxel and close small handle openings.
         let parts: Vec<Vec<P3>> = decomposition
-            .compute_convex_hulls(params.convex_hull_downsampling)
+            .compute_exact_convex_hulls(&mesh.vertices, &mesh.triangles)
             .into_iter()
             .map(|(pts, _)| pts.into_iter().map(to_p3).collect())
             .collect();

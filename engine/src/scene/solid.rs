@@ -1,11 +1,18 @@
-//! Solids as unions of convex parts: exact overlap (parry GJK/EPA per part
-//! pair behind an AABB broad phase), point containment, and voxel occupancy.
+//! Solids as unions of convex parts: exact overlap (separating-axis test per
+//! part pair behind an AABB broad phase), point containment, and voxel occupancy.
+//!
+//! Why not parry's `query::contact`: parry 0.31's GJK/EPA reports penetrations
+//! of several millimetres between some thin, separated polyhedra (a square mug
+//! handle segment beside a tilted rod, pinned in `sat_rejects_a_false_contact`
+//! of the integration tests). The separating-axis theorem over face normals and
+//! edge–edge cross products is exact for convex polyhedra and gives the
+//! penetration depth (the minimum overlap over all axes) directly. parry still
+//! builds the hulls (`ConvexPolyhedron::from_convex_hull`) and their topology.
 //!
 //! Procedural assets emit their decomposition exactly (each part is the hull
 //! of mesh vertices they already own, DESIGN §7), so the solid and the mesh
 //! agree to the chord error of the tessellation.
 
-use parry3d::query;
 use parry3d::shape::ConvexPolyhedron;
 
 use crate::geometry::{Pose, Real, Vec3};
@@ -16,6 +23,8 @@ pub struct ConvexPart {
     pub hull: ConvexPolyhedron,
     /// Outward face planes `(n, d)`: inside ⇔ n·p ≤ d for all planes.
     planes: Vec<(Vec3, Real)>,
+    /// Unit edge directions, parallel duplicates removed (SAT cross axes).
+    edge_dirs: Vec<Vec3>,
     /// Local AABB centre and half-extents.
     centre: Vec3,
     half: Vec3,
@@ -48,9 +57,17 @@ impl ConvexPart {
             (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
         );
+        let mut edge_dirs: Vec<Vec3> = Vec::new();
+        for e in hull.edges() {
+            let d = e.dir.normalize_or_zero();
+            if d != Vec3::ZERO && !edge_dirs.iter().any(|q| q.cross(d).length_squared() < 1e-10) {
+                edge_dirs.push(d);
+            }
+        }
         Some(ConvexPart {
             hull,
             planes,
+            edge_dirs,
             centre: (lo + hi) * 0.5,
             half: (hi - lo) * 0.5,
         })
@@ -121,11 +138,7 @@ impl Solid {
                 if ((ca - cb).abs() - (ha + hb)).max_element() > 0.0 {
                     continue; // AABBs apart: the parts cannot touch.
                 }
-                // Convex–convex contact never reports `Unsupported`; treat it as no contact anyway.
-                let Ok(Some(c)) = query::contact(pose_a, &pa.hull, pose_b, &pb.hull, 0.0) else {
-                    continue;
-                };
-                let depth = -c.dist;
+                let depth = sat_depth(pa, pose_a, pb, pose_b);
                 if depth > 0.0 && best.is_none_or(|b| depth > b.depth) {
                     best = Some(Penetration { depth, parts: (i, j) });
                 }
@@ -144,6 +157,53 @@ impl Solid {
     pub fn voxelize(&self, cell: Real) -> VoxelGrid {
         VoxelGrid::from_solid(self, cell)
     }
+}
+
+/// Penetration depth of two placed convex parts by the separating-axis theorem:
+/// the smallest overlap of their projections over all candidate axes (face
+/// normals of both, cross products of edge directions). ≤ 0 means separated.
+pub fn sat_depth(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose) -> Real {
+    // Work in A's frame.
+    let b_in_a = pose_a.inverse() * *pose_b;
+    let pts_a = a.points();
+    let pts_b: Vec<Vec3> = b.points().iter().map(|&p| b_in_a.transform_point(p)).collect();
+    let extent = |pts: &[Vec3], n: Vec3| {
+        pts.iter()
+            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), p| {
+                let d = p.dot(n);
+                (lo.min(d), hi.max(d))
+            })
+    };
+    let mut depth = Real::INFINITY;
+    let mut test = |n: Vec3| -> bool {
+        let (a0, a1) = extent(pts_a, n);
+        let (b0, b1) = extent(&pts_b, n);
+        let overlap = (a1 - b0).min(b1 - a0);
+        depth = depth.min(overlap);
+        overlap <= 0.0
+    };
+    // Face normals first: most separated pairs fail here cheaply.
+    for &(n, _) in &a.planes {
+        if test(n) {
+            return depth;
+        }
+    }
+    let rot = b_in_a.rotation;
+    for &(n, _) in &b.planes {
+        if test(rot * n) {
+            return depth;
+        }
+    }
+    for &ea in &a.edge_dirs {
+        for &eb in &b.edge_dirs {
+            let n = ea.cross(rot * eb);
+            let len = n.length();
+            if len > 1e-5 && test(n / len) {
+                return depth;
+            }
+        }
+    }
+    depth
 }
 
 /// A boolean occupancy grid in an asset's frame: cell (i, j, k) is occupied

@@ -1,0 +1,137 @@
+//! The `lhgd` binary end to end: assets regenerate byte-identically (and equal
+//! the committed ones), show-scene writes a picture, bad paths fail clearly.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn lhgd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_lhgd"))
+}
+
+fn repo_assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")
+}
+
+fn files_under(root: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(root).unwrap().to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn assets_regenerate_byte_identical_to_the_committed_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("assets");
+    let run = lhgd().args(["assets", "--out"]).arg(&out).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let summary = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        summary.contains("mug_unseen_004") && summary.contains("rectangular"),
+        "{summary}"
+    );
+
+    let committed = repo_assets();
+    let names = files_under(&out);
+    assert_eq!(names, files_under(&committed), "file lists differ");
+    assert_eq!(names.len(), 15 * 2 + 5 * 2 + 1);
+    for n in &names {
+        let a = std::fs::read(out.join(n)).unwrap();
+        let b = std::fs::read(committed.join(n)).unwrap();
+        assert!(
+            a == b,
+            "{} differs from the committed file; rerun `lhgd assets --out assets`",
+            n.display()
+        );
+    }
+}
+
+#[test]
+fn a_different_seed_gives_different_mugs_but_the_same_racks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("a");
+    let run = lhgd()
+        .args([
+            "assets",
+            "--seed",
+            "7",
+            "--train-mugs",
+            "2",
+            "--unseen-mugs",
+            "1",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let mine = std::fs::read(out.join("mugs/mug_train_000.json")).unwrap();
+    let committed = std::fs::read(repo_assets().join("mugs/mug_train_000.json")).unwrap();
+    assert_ne!(mine, committed);
+    assert_eq!(
+        std::fs::read(out.join("racks/rack_curve.obj")).unwrap(),
+        std::fs::read(repo_assets().join("racks/rack_curve.obj")).unwrap()
+    );
+}
+
+#[test]
+fn show_scene_writes_a_png_and_an_obj_and_every_placement_succeeds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("scene.png");
+    let obj = tmp.path().join("scene.obj");
+    let run = lhgd()
+        .args(["show-scene", "--panel-px", "96", "--assets"])
+        .arg(repo_assets())
+        .arg("--out")
+        .arg(&png)
+        .arg("--obj")
+        .arg(&obj)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let table = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(table.matches(" yes").count(), 10, "{table}");
+    assert!(!table.contains(" NO"), "{table}");
+    let img = std::fs::read(&png).unwrap();
+    assert_eq!(&img[1..4], b"PNG");
+    assert!(
+        std::fs::read_to_string(&obj)
+            .unwrap()
+            .lines()
+            .filter(|l| l.starts_with("f "))
+            .count()
+            > 5000
+    );
+}
+
+#[test]
+fn a_missing_asset_folder_fails_with_the_fix() {
+    let run = lhgd()
+        .args(["show-scene", "--assets", "/nonexistent/dir"])
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("index.json") && err.contains("lhgd assets"), "{err}");
+    let run = lhgd()
+        .args(["show-scene", "--rack", "rack_red", "--assets"])
+        .arg(repo_assets())
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("unknown rack `rack_red`") && err.contains("rack_height"),
+        "{err}"
+    );
+}
