@@ -129,8 +129,37 @@ impl Solid {
     /// Deepest penetration between `self` at `pose_a` and `other` at `pose_b`,
     /// or `None` when no pair of parts touches.
     pub fn penetration(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose) -> Option<Penetration> {
-        let boxes_b: Vec<(Vec3, Vec3)> = other.parts.iter().map(|p| p.world_box(pose_b)).collect();
         let mut best: Option<Penetration> = None;
+        self.for_each_near_pair(pose_a, other, pose_b, |i, j, depth| {
+            if depth > 0.0 && best.is_none_or(|b| depth > b.depth) {
+                best = Some(Penetration { depth, parts: (i, j) });
+            }
+            false
+        });
+        best
+    }
+
+    /// Do the solids interpenetrate deeper than `tol` metres? Stops at the first
+    /// pair that does, so a clear overlap costs far less than [`Solid::penetration`].
+    pub fn overlaps(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose, tol: Real) -> bool {
+        let mut hit = false;
+        self.for_each_near_pair(pose_a, other, pose_b, |_, _, depth| {
+            hit = depth > tol;
+            hit
+        });
+        hit
+    }
+
+    /// Run `visit(i, j, sat_depth)` for every part pair whose world AABBs touch,
+    /// until it returns true.
+    fn for_each_near_pair(
+        &self,
+        pose_a: &Pose,
+        other: &Solid,
+        pose_b: &Pose,
+        mut visit: impl FnMut(usize, usize, Real) -> bool,
+    ) {
+        let boxes_b: Vec<(Vec3, Vec3)> = other.parts.iter().map(|p| p.world_box(pose_b)).collect();
         for (i, pa) in self.parts.iter().enumerate() {
             let (ca, ha) = pa.world_box(pose_a);
             for (j, pb) in other.parts.iter().enumerate() {
@@ -138,19 +167,11 @@ impl Solid {
                 if ((ca - cb).abs() - (ha + hb)).max_element() > 0.0 {
                     continue; // AABBs apart: the parts cannot touch.
                 }
-                let depth = sat_depth(pa, pose_a, pb, pose_b);
-                if depth > 0.0 && best.is_none_or(|b| depth > b.depth) {
-                    best = Some(Penetration { depth, parts: (i, j) });
+                if visit(i, j, sat_depth(pa, pose_a, pb, pose_b)) {
+                    return;
                 }
             }
         }
-        best
-    }
-
-    /// Do the solids interpenetrate deeper than `tol` metres?
-    pub fn overlaps(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose, tol: Real) -> bool {
-        self.penetration(pose_a, other, pose_b)
-            .is_some_and(|p| p.depth > tol)
     }
 
     /// Occupancy on a regular grid of cell size `cell` covering the solid.

@@ -1,0 +1,286 @@
+//! The daemon's TOML configuration: parsed, then checked in stages so each
+//! error says which stage and which key failed (vector's `validate` style).
+//!
+//! Relative paths are resolved against the config file's folder, so
+//! `lhgd-daemon --config configs/rack.toml` works from any directory.
+
+use std::path::{Path, PathBuf};
+
+use lhgd_engine::scene::AssetLibrary;
+use lhgd_shared::limits;
+use serde::Deserialize;
+
+/// The whole configuration file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// iceoryx2 service name.
+    #[serde(default = "default_service")]
+    pub service: String,
+    /// Folder made by `lhgd assets`.
+    pub assets: PathBuf,
+    /// Folder with the trained weights (burn record + config.json).
+    pub weights: Option<PathBuf>,
+    /// Worker threads for diffusion and GDC (0 = all cores).
+    #[serde(default)]
+    pub threads: usize,
+    /// Racks served, by asset id.
+    pub racks: Vec<String>,
+    /// Mugs a request may name as known (their meshes serve GDC); `["*"]` for all.
+    #[serde(default)]
+    pub known_mugs: Vec<String>,
+    #[serde(default)]
+    pub diffusion: Diffusion,
+    #[serde(default)]
+    pub request: RequestLimits,
+    #[serde(default)]
+    pub gdc: Gdc,
+    #[serde(default)]
+    pub batching: Batching,
+    #[serde(default)]
+    pub iceoryx2: Iceoryx2,
+}
+
+fn default_service() -> String {
+    lhgd_shared::DEFAULT_SERVICE.into()
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Diffusion {
+    /// Reverse-diffusion steps per request (≤ the trained T).
+    pub steps: usize,
+}
+
+impl Default for Diffusion {
+    fn default() -> Self {
+        Diffusion { steps: 50 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RequestLimits {
+    pub default_k: usize,
+    pub max_k: usize,
+    pub max_points: usize,
+}
+
+impl Default for RequestLimits {
+    fn default() -> Self {
+        RequestLimits {
+            default_k: 32,
+            max_k: limits::MAX_K,
+            max_points: limits::MAX_POINTS,
+        }
+    }
+}
+
+/// GDC correction parameters (DESIGN §9).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gdc {
+    pub max_iters: usize,
+    /// Correction timestep t_c.
+    pub t_c: usize,
+    /// β_start of the correction schedule (m²).
+    pub beta_start: f32,
+    /// Proposals per iteration (1 = the paper).
+    pub proposals: usize,
+    /// Largest drop searched by C_GDC (m).
+    pub z_max: f32,
+    pub z_step: f32,
+    /// Shell radius of an unknown mug's dilated cloud (m).
+    pub shell_radius: f32,
+}
+
+impl Default for Gdc {
+    fn default() -> Self {
+        Gdc {
+            max_iters: 100,
+            t_c: 1,
+            beta_start: 3e-5,
+            proposals: 1,
+            z_max: 0.05,
+            z_step: 0.002,
+            shell_radius: 0.003,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Batching {
+    pub max_batch: usize,
+    pub max_wait_us: u64,
+    pub queue_bound: usize,
+}
+
+impl Default for Batching {
+    fn default() -> Self {
+        Batching {
+            max_batch: 8,
+            max_wait_us: 500,
+            queue_bound: 64,
+        }
+    }
+}
+
+/// iceoryx2 limits; the daemon creates the services, so it fixes them.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Iceoryx2 {
+    pub max_clients: usize,
+    pub max_nodes: usize,
+    pub max_active_requests_per_client: usize,
+}
+
+impl Default for Iceoryx2 {
+    fn default() -> Self {
+        Iceoryx2 {
+            max_clients: 64,
+            max_nodes: 128,
+            max_active_requests_per_client: 4,
+        }
+    }
+}
+
+/// A configuration error, attributed to its stage.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read the config: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: `{key}` {problem}")]
+    Invalid {
+        path: PathBuf,
+        key: &'static str,
+        problem: String,
+    },
+    #[error("{path}: loading assets: {source}")]
+    Assets {
+        path: PathBuf,
+        #[source]
+        source: lhgd_engine::scene::SceneError,
+    },
+}
+
+/// A config that passed every stage, with its assets loaded.
+pub struct Checked {
+    pub config: Config,
+    pub assets: AssetLibrary,
+}
+
+impl Config {
+    /// Stage 1: read and parse; relative paths resolved against the file's folder.
+    pub fn read(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut config: Config = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        config.assets = base.join(&config.assets);
+        config.weights = config.weights.map(|w| base.join(w));
+        Ok(config)
+    }
+
+    /// Stage 2: ranges and consistency, no I/O.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let bad = |key: &'static str, problem: String| {
+            Err(ConfigError::Invalid {
+                path: path.to_path_buf(),
+                key,
+                problem,
+            })
+        };
+        if self.service.is_empty() || self.service.len() > 255 {
+            return bad("service", "must be 1..=255 characters".into());
+        }
+        if self.racks.is_empty() {
+            return bad("racks", "must list at least one rack id".into());
+        }
+        let r = &self.request;
+        if r.max_k == 0 || r.max_k > limits::MAX_K {
+            return bad("request.max_k", format!("must be in 1..={}", limits::MAX_K));
+        }
+        if r.default_k == 0 || r.default_k > r.max_k {
+            return bad(
+                "request.default_k",
+                format!("must be in 1..=request.max_k ({})", r.max_k),
+            );
+        }
+        if r.max_points < limits::MIN_POINTS || r.max_points > limits::MAX_POINTS {
+            return bad(
+                "request.max_points",
+                format!("must be in {}..={}", limits::MIN_POINTS, limits::MAX_POINTS),
+            );
+        }
+        if self.diffusion.steps == 0 || self.diffusion.steps > limits::MAX_STEPS {
+            return bad("diffusion.steps", format!("must be in 1..={}", limits::MAX_STEPS));
+        }
+        let g = &self.gdc;
+        if g.t_c == 0 || g.t_c > self.diffusion.steps {
+            return bad(
+                "gdc.t_c",
+                format!("must be in 1..=diffusion.steps ({})", self.diffusion.steps),
+            );
+        }
+        if g.proposals == 0 {
+            return bad("gdc.proposals", "must be at least 1".into());
+        }
+        if !(g.beta_start > 0.0 && g.beta_start < 1.0) {
+            return bad("gdc.beta_start", "must be in (0, 1) m²".into());
+        }
+        if !(g.z_step > 0.0 && g.z_max >= 0.0 && g.z_step <= g.z_max.max(g.z_step)) {
+            return bad("gdc.z_step", "must be > 0 with gdc.z_max ≥ 0".into());
+        }
+        if !(g.shell_radius > 0.0 && g.shell_radius < 0.05) {
+            return bad("gdc.shell_radius", "must be in (0, 0.05) m".into());
+        }
+        let b = &self.batching;
+        if b.max_batch == 0 || b.queue_bound < b.max_batch {
+            return bad("batching.queue_bound", "must be ≥ batching.max_batch ≥ 1".into());
+        }
+        let i = &self.iceoryx2;
+        if i.max_clients == 0 || i.max_nodes <= i.max_clients || i.max_active_requests_per_client == 0 {
+            return bad(
+                "iceoryx2.max_nodes",
+                "need max_clients ≥ 1, max_nodes > max_clients, max_active_requests_per_client ≥ 1".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Stage 3: load the assets and resolve every id against them.
+    pub fn check(self, path: &Path) -> Result<Checked, ConfigError> {
+        self.validate(path)?;
+        let assets = AssetLibrary::load(&self.assets).map_err(|source| ConfigError::Assets {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        for id in &self.racks {
+            assets.rack(id).map_err(|source| ConfigError::Assets {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        }
+        if self.known_mugs != ["*"] {
+            for id in &self.known_mugs {
+                assets.mug(id).map_err(|source| ConfigError::Assets {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+            }
+        }
+        Ok(Checked { config: self, assets })
+    }
+}
