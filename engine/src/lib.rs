@@ -4,4 +4,6 @@
 //! - [`scene`]: procedural mugs and racks, their files, solids, voxels, the success test.
 
 pub mod geometry;
+pub mod igso3;
 pub mod scene;
+pub mod schedule;
