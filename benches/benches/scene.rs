@@ -26,6 +26,12 @@ fn bench(c: &mut Criterion) {
     c.bench_function("penetration: body in the post", |b| {
         b.iter(|| mug.solid.penetration(black_box(&into_post), &rack.solid, &id))
     });
+    c.bench_function("overlaps(0.5 mm): body in the post (early exit)", |b| {
+        b.iter(|| {
+            mug.solid
+                .overlaps(black_box(&into_post), &rack.solid, &id, 0.0005)
+        })
+    });
     c.bench_function("success verdict (threading + overlap)", |b| {
         b.iter(|| verdict(mug, black_box(&hung), rack, &id))
     });

@@ -2,6 +2,9 @@
 //! `golden/golden.txt`): the IGSO(3) density of paper eq. 1 by its series at 50 digits,
 //! and ᾱ_t of linear β schedules by direct products.
 
+// The literals are mpmath's 17 significant digits, copied verbatim from golden.txt.
+#![allow(clippy::excessive_precision)]
+
 use lhgd_engine::igso3::angle_density;
 use lhgd_engine::schedule::{BetaSchedule, NoiseSchedule};
 

@@ -1,7 +1,9 @@
-//! The `lhgd` lab: offline tooling around the engine (assets, scene views;
-//! later dataset synthesis with rapier, training, evaluation and plots).
+//! The `lhgd` lab: offline tooling around the engine — assets, scene views,
+//! physics (rapier) and the dataset made with it.
 //! rapier lives in this crate only (ARCHITECTURE.md).
 
 pub mod cmd;
+pub mod dataset;
+pub mod physics;
 pub mod render;
 pub mod table;

@@ -34,6 +34,56 @@ enum Command {
         #[arg(long, default_value_t = DEFAULT_UNSEEN_MUGS)]
         unseen_mugs: usize,
     },
+    /// Physics-made demonstrations and training samples (Dataset 1 or 2).
+    Dataset {
+        #[arg(long, default_value = "assets")]
+        assets: PathBuf,
+        #[arg(long, default_value = "data/ds1")]
+        out: PathBuf,
+        /// Demonstrations kept per (mug, hook); the paper uses 5.
+        #[arg(long, default_value_t = 5)]
+        demos: usize,
+        #[arg(long, value_enum, default_value = "ds1")]
+        variant: lhgd::dataset::demos::Variant,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Training samples (random scenes) per demonstration.
+        #[arg(long, default_value_t = 8)]
+        samples_per_demo: usize,
+        /// Points per observed mug cloud.
+        #[arg(long, default_value_t = 1024)]
+        points: usize,
+        /// Gaussian sensor noise on the cloud (m).
+        #[arg(long, default_value_t = 0.0)]
+        noise_std: f32,
+        /// Crop each cloud to the half facing a random camera.
+        #[arg(long)]
+        partial_view: bool,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Render the physics demonstrations of one rack (PNG, a panel per hook).
+    ShowDemos {
+        #[arg(long, default_value = "assets")]
+        assets: PathBuf,
+        #[arg(long, default_value = "data/ds1/dataset.lhgd")]
+        dataset: PathBuf,
+        #[arg(long, default_value = "rack_height")]
+        rack: String,
+        /// Only this hook label.
+        #[arg(long)]
+        hook: Option<String>,
+        #[arg(long, default_value = "demos.png")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 480)]
+        panel_px: u32,
+        #[arg(long, default_value_t = 12)]
+        max_demos: usize,
+    },
     /// Render every rack with a mug hung on each hook (PNG, optional OBJ).
     ShowScene {
         #[arg(long, default_value = "assets")]
@@ -61,6 +111,53 @@ fn main() -> ExitCode {
             train_mugs,
             unseen_mugs,
         } => cmd::assets::run(&out, seed, train_mugs, unseen_mugs),
+        Command::Dataset {
+            assets,
+            out,
+            demos,
+            variant,
+            seed,
+            samples_per_demo,
+            points,
+            noise_std,
+            partial_view,
+            threads,
+            quiet,
+        } => {
+            if let Some(n) = threads {
+                // Only fails if a pool exists already, which cannot happen this early.
+                let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
+            }
+            cmd::dataset::run(&cmd::dataset::Options {
+                assets: &assets,
+                out: &out,
+                params: lhgd::dataset::demos::DemoParams::new(demos, variant, seed),
+                samples_per_demo,
+                cloud: lhgd::dataset::samples::CloudOptions {
+                    points,
+                    noise_std,
+                    partial_view,
+                },
+                quiet,
+            })
+        }
+        Command::ShowDemos {
+            assets,
+            dataset,
+            rack,
+            hook,
+            out,
+            panel_px,
+            max_demos,
+        } => cmd::show_scene::run_demos(&cmd::show_scene::DemoView {
+            assets: &assets,
+            dataset: &dataset,
+            rack: &rack,
+            hook: hook.as_deref(),
+            out_png: &out,
+            panel_px,
+            max_demos,
+        }),
         Command::ShowScene {
             assets,
             out,

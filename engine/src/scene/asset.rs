@@ -8,7 +8,6 @@
 
 use std::path::{Path, PathBuf};
 
-use parry3d::query::PointQuery;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -294,13 +293,14 @@ fn check_watertight(mesh: &TriMesh, path: &Path) -> Result<(), SceneError> {
 }
 
 /// The centre of the largest free disk inside the loop, searched on a grid in
-/// the loop plane and refined; clearance is the distance to the solid.
+/// the loop plane and refined; clearance is the distance to the solid (its
+/// face-plane lower bound, so the reported clearance is conservative).
 fn find_opening(handle: &HandleLoop, solid: &Solid) -> HandleOpening {
     let clearance = |p: Vec3| -> Real {
         solid
             .parts
             .iter()
-            .map(|part| part.hull.distance_to_local_point(p, true))
+            .map(|part| part.outside_distance(p))
             .fold(Real::INFINITY, Real::min)
     };
     let (mut lo, mut hi) = (

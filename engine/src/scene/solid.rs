@@ -20,7 +20,10 @@ use crate::geometry::{Pose, Real, Vec3};
 /// One convex piece of a solid, in the asset's frame.
 #[derive(Clone)]
 pub struct ConvexPart {
+    /// parry's polyhedron, for the physics engine and for export.
     pub hull: ConvexPolyhedron,
+    /// Hull vertices (local frame).
+    points: Vec<Vec3>,
     /// Outward face planes `(n, d)`: inside ⇔ n·p ≤ d for all planes.
     planes: Vec<(Vec3, Real)>,
     /// Unit edge directions, parallel duplicates removed (SAT cross axes).
@@ -33,7 +36,7 @@ pub struct ConvexPart {
 impl std::fmt::Debug for ConvexPart {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ConvexPart")
-            .field("points", &self.hull.points().len())
+            .field("points", &self.points.len())
             .field("faces", &self.planes.len())
             .finish()
     }
@@ -41,31 +44,56 @@ impl std::fmt::Debug for ConvexPart {
 
 impl ConvexPart {
     /// The convex hull of `points`; `None` if they are degenerate (flat or too few).
+    ///
+    /// The SAT axes and containment planes come from the hull's *triangles*, each
+    /// plane offset by the true support value max_k n·p_k — not from parry's merged
+    /// polygonal faces, whose topology (and so its normals and GJK support
+    /// hill-climbing) is wrong for some hulls of two co-circular rings: a tube
+    /// segment 2.6 mm clear of a rod read as 5.5 mm deep in both parry and a
+    /// face-based SAT (`sat_ignores_broken_hull_topology`).
     pub fn from_points(points: &[Vec3]) -> Option<ConvexPart> {
-        let hull = ConvexPolyhedron::from_convex_hull(points)?;
-        let pts = hull.points();
-        let adj = hull.vertices_adj_to_face();
-        let planes: Vec<(Vec3, Real)> = hull
-            .faces()
-            .iter()
-            .map(|f| {
-                let p = pts[adj[f.first_vertex_or_edge as usize] as usize];
-                (f.normal, f.normal.dot(p))
-            })
-            .collect();
-        let (lo, hi) = pts.iter().fold(
+        let (verts, tris) = parry3d::transformation::try_convex_hull(points).ok()?;
+        if tris.len() < 4 {
+            return None;
+        }
+        let hull = ConvexPolyhedron::from_convex_mesh(verts.clone(), &tris)?;
+        let centroid = verts.iter().copied().sum::<Vec3>() / verts.len() as Real;
+        let support = |n: Vec3| {
+            verts
+                .iter()
+                .map(|p| n.dot(*p))
+                .fold(Real::NEG_INFINITY, Real::max)
+        };
+        let mut planes: Vec<(Vec3, Real)> = Vec::new();
+        let mut edge_dirs: Vec<Vec3> = Vec::new();
+        let push_dir = |dirs: &mut Vec<Vec3>, d: Vec3| {
+            if d != Vec3::ZERO && !dirs.iter().any(|q| q.cross(d).length_squared() < 1e-10) {
+                dirs.push(d);
+            }
+        };
+        for t in &tris {
+            let [a, b, c] = t.map(|i| verts[i as usize]);
+            let mut n = (b - a).cross(c - a).normalize_or_zero();
+            if n == Vec3::ZERO {
+                continue;
+            }
+            if n.dot(a - centroid) < 0.0 {
+                n = -n;
+            }
+            if !planes.iter().any(|(m, _)| m.dot(n) > 1.0 - 1e-6) {
+                planes.push((n, support(n)));
+            }
+            for (p, q) in [(a, b), (b, c), (c, a)] {
+                push_dir(&mut edge_dirs, (q - p).normalize_or_zero());
+            }
+        }
+        let (lo, hi) = verts.iter().fold(
             (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
         );
-        let mut edge_dirs: Vec<Vec3> = Vec::new();
-        for e in hull.edges() {
-            let d = e.dir.normalize_or_zero();
-            if d != Vec3::ZERO && !edge_dirs.iter().any(|q| q.cross(d).length_squared() < 1e-10) {
-                edge_dirs.push(d);
-            }
-        }
         Some(ConvexPart {
             hull,
+            points: verts,
             planes,
             edge_dirs,
             centre: (lo + hi) * 0.5,
@@ -73,9 +101,18 @@ impl ConvexPart {
         })
     }
 
+    /// Lower bound on the distance from a local point outside the part to it
+    /// (the largest plane excess; exact when the nearest feature is a face).
+    pub fn outside_distance(&self, p: Vec3) -> Real {
+        self.planes
+            .iter()
+            .map(|&(n, d)| n.dot(p) - d)
+            .fold(Real::NEG_INFINITY, Real::max)
+    }
+
     /// Hull vertices (local frame).
     pub fn points(&self) -> &[Vec3] {
-        self.hull.points()
+        &self.points
     }
 
     /// Whether a local-frame point lies inside (within `margin` metres outside counts as inside).
@@ -362,6 +399,44 @@ mod tests {
         assert!(!a.overlaps(&pa, &a, &pb, 0.004));
         let apart = pose(so3_exp(Vec3::new(0.3, 0.2, 0.1)), Vec3::new(0.3, 0.0, 0.0));
         assert!(a.penetration(&pa, &a, &apart).is_none());
+    }
+
+    /// Two skew tube segments (a rod and a handle piece) built like the assets'
+    /// parts, against the exact answer: axis distance minus the radii. parry 0.31's
+    /// own segment–segment distance is wrong for this very pair (11.97 mm vs 3.81 mm).
+    #[test]
+    fn sat_depth_of_crossing_tubes_matches_the_axis_distance() {
+        use crate::scene::mesh::{circle_profile, sweep};
+        let tube = |a: Vec3, b: Vec3, r: Real, n: usize| {
+            let (_, rings) = sweep(&[a, b], &circle_profile(r, n), Vec3::Z);
+            let pts: Vec<Vec3> = rings.concat();
+            ConvexPart::from_points(&pts).unwrap()
+        };
+        let rod = tube(
+            Vec3::new(-0.052, 0.0, 0.3),
+            Vec3::new(-0.072, 0.0, 0.3),
+            0.005,
+            16,
+        );
+        for (lift, expect_overlap) in [(0.0038, true), (0.012, false)] {
+            // A handle piece crossing the rod at right angles, `lift` above its axis.
+            let h0 = Vec3::new(-0.0633, -0.008, 0.3 + lift);
+            let h1 = Vec3::new(-0.0633, 0.008, 0.3 + lift);
+            let handle = tube(h0, h1, 0.0044, 12);
+            let d = sat_depth(&handle, &Pose::IDENTITY, &rod, &Pose::IDENTITY);
+            // Polygonal tubes are inscribed: up to r(1 − cos(π/n)) thinner than round ones.
+            let exact = 0.0094 - lift;
+            let slack = 0.005 * (1.0 - (std::f32::consts::PI / 16.0).cos())
+                + 0.0044 * (1.0 - (std::f32::consts::PI / 12.0).cos());
+            if expect_overlap {
+                assert!(
+                    d <= exact + 1e-5 && d >= exact - slack - 1e-5,
+                    "depth {d}, exact {exact}"
+                );
+            } else {
+                assert!(d < 0.0, "separated tubes read as {d} deep");
+            }
+        }
     }
 
     #[test]

@@ -11,7 +11,7 @@ use crate::scene::asset::{Mug, Rack};
 pub const OVERLAP_TOL: Real = 0.0005;
 
 /// Which way a hung mug's opening faces, seen along the rod from the post.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HangSide {
     /// Opening to the left of the rod (mug +y along the rod).

@@ -1,4 +1,5 @@
 //! One module per `lhgd` subcommand.
 
 pub mod assets;
+pub mod dataset;
 pub mod show_scene;

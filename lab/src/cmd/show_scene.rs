@@ -98,3 +98,69 @@ pub fn run(opts: &Options<'_>) -> Result<String> {
     }
     Ok(table::format(&rows))
 }
+
+/// Options of `lhgd show-demos`.
+pub struct DemoView<'a> {
+    pub assets: &'a Path,
+    pub dataset: &'a Path,
+    pub rack: &'a str,
+    /// Hook label; all hooks of the rack when `None`.
+    pub hook: Option<&'a str>,
+    pub out_png: &'a Path,
+    pub panel_px: u32,
+    /// At most this many demos drawn per panel.
+    pub max_demos: usize,
+}
+
+/// Render the demonstrations of one rack (one panel per hook, every mug at
+/// its physics rest pose), so a person can see that the mugs hang.
+pub fn run_demos(v: &DemoView<'_>) -> Result<String> {
+    let lib = AssetLibrary::load(v.assets).context("loading assets")?;
+    let data = crate::dataset::file::Dataset::read(v.dataset)?;
+    let rack = lib.rack(v.rack)?;
+    let hooks: Vec<usize> = match v.hook {
+        Some(label) => vec![rack.hook_index(label).with_context(|| {
+            format!(
+                "rack `{}` has no hook `{label}`; its hooks: {}",
+                rack.meta.id,
+                rack.hooks
+                    .iter()
+                    .map(|h| h.label.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?],
+        None => (0..rack.hooks.len()).collect(),
+    };
+    let mut panels = Vec::new();
+    let mut lines = String::new();
+    for hook in hooks {
+        let demos: Vec<_> = data
+            .demos
+            .iter()
+            .filter(|d| d.rack == rack.meta.id && d.hook == hook)
+            .collect();
+        let mut meshes: Vec<(TriMesh, [u8; 3])> = vec![(rack.mesh.clone(), RACK_GREY)];
+        for (i, d) in demos.iter().take(v.max_demos).enumerate() {
+            let mug = lib.mug(&d.mug)?;
+            let p = lhgd_engine::geometry::pose_from_array(d.goal)?;
+            meshes.push((mug.mesh.transformed(&p), PALETTE[i % PALETTE.len()]));
+        }
+        lines.push_str(&format!(
+            "{}/{}: {} demos ({} drawn)\n",
+            rack.meta.id,
+            rack.hooks[hook].label,
+            demos.len(),
+            demos.len().min(v.max_demos)
+        ));
+        let items: Vec<Drawable<'_>> = meshes
+            .iter()
+            .map(|(m, c)| Drawable { mesh: m, colour: *c })
+            .collect();
+        panels.push(render(&items, &Camera::default(), v.panel_px, v.panel_px));
+    }
+    let img = tile(&panels, panels.len().min(3));
+    img.save(v.out_png)
+        .with_context(|| format!("writing {}", v.out_png.display()))?;
+    Ok(format!("{lines}wrote {}\n", v.out_png.display()))
+}
