@@ -5,5 +5,7 @@
 
 pub mod geometry;
 pub mod igso3;
+pub mod language;
+pub mod model;
 pub mod scene;
 pub mod schedule;

@@ -5,5 +5,7 @@
 pub mod cmd;
 pub mod dataset;
 pub mod physics;
+pub mod plot;
 pub mod render;
 pub mod table;
+pub mod train;

@@ -66,6 +66,43 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Train the denoiser (or the regression baseline) on physics datasets.
+    Train {
+        /// Dataset files (`lhgd dataset` output); several are concatenated.
+        #[arg(long, default_value = "data/ds2/dataset.lhgd", num_args = 1..)]
+        data: Vec<PathBuf>,
+        #[arg(long, default_value = "assets")]
+        assets: PathBuf,
+        #[arg(long, default_value = "weights/lhgd")]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value = "diffusion")]
+        model: ModelArg,
+        #[arg(long, default_value_t = 30)]
+        epochs: usize,
+        /// Clouds per batch.
+        #[arg(long, default_value_t = 32)]
+        batch: usize,
+        /// (timestep, noise) draws per cloud and batch.
+        #[arg(long, default_value_t = 8)]
+        draws: usize,
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Fraction of samples relabelled "arbitrary" each epoch.
+        #[arg(long, default_value_t = 0.25)]
+        arbitrary_fraction: f64,
+        /// Diffusion steps T.
+        #[arg(long, default_value_t = 50)]
+        steps: usize,
+        #[arg(long, default_value_t = 5)]
+        checkpoint_every: usize,
+        /// Continue from `<out>/checkpoint`.
+        #[arg(long)]
+        resume: bool,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Render the physics demonstrations of one rack (PNG, a panel per hook).
     ShowDemos {
         #[arg(long, default_value = "assets")]
@@ -100,6 +137,12 @@ enum Command {
         #[arg(long, default_value_t = 480)]
         panel_px: u32,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ModelArg {
+    Diffusion,
+    Regression,
 }
 
 fn main() -> ExitCode {
@@ -139,6 +182,54 @@ fn main() -> ExitCode {
                     partial_view,
                 },
                 quiet,
+            })
+        }
+        Command::Train {
+            data,
+            assets,
+            out,
+            model,
+            epochs,
+            batch,
+            draws,
+            lr,
+            seed,
+            arbitrary_fraction,
+            steps,
+            checkpoint_every,
+            resume,
+            quiet,
+        } => {
+            let opts = lhgd::train::TrainOptions {
+                data,
+                assets,
+                out: out.clone(),
+                kind: match model {
+                    ModelArg::Diffusion => lhgd_engine::model::ModelKind::Diffusion,
+                    ModelArg::Regression => lhgd_engine::model::ModelKind::Regression,
+                },
+                epochs,
+                batch,
+                draws,
+                lr,
+                seed,
+                arbitrary_fraction,
+                train_steps: steps,
+                checkpoint_every: checkpoint_every.max(1),
+                resume,
+                net: lhgd_engine::model::DenoiserConfig::new(),
+                quiet,
+            };
+            lhgd::train::train(&opts).map(|logs| {
+                let l = logs.last();
+                format!(
+                    "trained {} epochs: train loss {:.4}, validation loss {:.4}, {:.0} s\nwrote {}/{{config.json, model.bpk, loss.csv, loss.png}}\n",
+                    logs.len(),
+                    l.map_or(f64::NAN, |l| l.train),
+                    l.map_or(f64::NAN, |l| l.val),
+                    l.map_or(0.0, |l| l.seconds),
+                    out.display()
+                )
             })
         }
         Command::ShowDemos {

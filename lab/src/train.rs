@@ -1,0 +1,472 @@
+//! `lhgd train`: fit the denoiser (or the regression baseline) on a physics dataset.
+//!
+//! Everything the network sees is canonical (DESIGN §3): the mug cloud in the
+//! mug frame, the rack cloud in the rack frame, the goal pose of the mug frame
+//! in the rack frame. Each epoch re-observes every sample's cloud from a newly
+//! drawn initial pose (fresh surface samples, the dataset's noise and cropping),
+//! relabels a fraction of samples with the "arbitrary" instruction (so one model
+//! serves both "this hook" and "any hook"), and draws several (t, noise) pairs
+//! per cloud so the PointNet runs once for many denoising targets.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::nn::loss::SmoothL1LossConfig;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::prelude::*;
+use indicatif::{ProgressBar, ProgressStyle};
+use lhgd_engine::geometry::{
+    Pose, Real, Vec3, compose, inverse, pose, pose_from_array, random_rotation, so3_log,
+};
+use lhgd_engine::language::{ARBITRARY, EmbeddingTable};
+use lhgd_engine::model::{
+    self, Denoiser, DenoiserConfig, ModelKind, Sampler, TrainedConfig, cloud_tensor, resample,
+};
+use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::schedule::{HybridScheduler, SchedulerConfig};
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::dataset::file::Dataset;
+use crate::dataset::samples::{CloudOptions, observe};
+
+/// Training settings.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub data: Vec<PathBuf>,
+    pub assets: PathBuf,
+    pub out: PathBuf,
+    pub kind: ModelKind,
+    pub epochs: usize,
+    /// Clouds per batch.
+    pub batch: usize,
+    /// (t, noise) draws per cloud.
+    pub draws: usize,
+    pub lr: f64,
+    pub seed: u64,
+    /// Fraction of samples relabelled "arbitrary" each epoch.
+    pub arbitrary_fraction: f64,
+    pub train_steps: usize,
+    pub checkpoint_every: usize,
+    pub resume: bool,
+    pub net: DenoiserConfig,
+    pub quiet: bool,
+}
+
+/// One training item: which mug and rack, which hook label, the canonical goal.
+#[derive(Debug, Clone)]
+struct Item {
+    mug: usize,
+    rack: usize,
+    label: String,
+    goal: Pose,
+    cloud: CloudOptions,
+}
+
+/// Per-epoch record written to `loss.csv`.
+#[derive(Debug, Clone, Copy)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub train: f64,
+    pub val: f64,
+    pub lr: f64,
+    pub seconds: f64,
+}
+
+fn demo_is_validation(mug: &str, rack: &str, goal: &[Real; 7]) -> bool {
+    // A stable hash of the demo identity: every sample of a demo lands on the same side.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in mug
+        .bytes()
+        .chain(rack.bytes())
+        .chain(goal.iter().flat_map(|v| v.to_bits().to_le_bytes()))
+    {
+        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+    }
+    h % 10 == 0
+}
+
+fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<Item>)> {
+    let (mut train, mut val) = (Vec::new(), Vec::new());
+    for p in paths {
+        let d = Dataset::read(p)?;
+        for s in &d.samples {
+            let mug = lib
+                .mugs
+                .iter()
+                .position(|m| m.meta.id == s.mug)
+                .with_context(|| {
+                    format!("{}: sample names mug `{}` not in the assets", p.display(), s.mug)
+                })?;
+            let rack = lib
+                .racks
+                .iter()
+                .position(|r| r.meta.id == s.rack)
+                .with_context(|| {
+                    format!(
+                        "{}: sample names rack `{}` not in the assets",
+                        p.display(),
+                        s.rack
+                    )
+                })?;
+            let goal = compose(
+                &inverse(&pose_from_array(s.rack_pose)?),
+                &pose_from_array(s.goal)?,
+            );
+            let item = Item {
+                mug,
+                rack,
+                label: s.label.clone(),
+                goal,
+                cloud: d.cloud,
+            };
+            if demo_is_validation(&s.mug, &s.rack, &s.goal_in_rack_key()) {
+                val.push(item);
+            } else {
+                train.push(item);
+            }
+        }
+    }
+    if train.is_empty() {
+        bail!(
+            "no training samples in {:?}; make a dataset with `lhgd dataset`",
+            paths
+        );
+    }
+    Ok((train, val))
+}
+
+trait DemoKey {
+    fn goal_in_rack_key(&self) -> [Real; 7];
+}
+
+impl DemoKey for crate::dataset::samples::Sample {
+    /// The goal in the rack frame identifies the demo (all its samples share it).
+    fn goal_in_rack_key(&self) -> [Real; 7] {
+        let g = compose(
+            &inverse(&pose_from_array(self.rack_pose).expect("unit")),
+            &pose_from_array(self.goal).expect("unit"),
+        );
+        // q and −q are one rotation: fix the sign, then round so float noise of
+        // the composition cannot split one demo.
+        let mut a = lhgd_engine::geometry::pose_to_array(&g);
+        if a[3] < 0.0 {
+            for v in &mut a[3..] {
+                *v = -*v;
+            }
+        }
+        a.map(|v| (v * 1e3).round() / 1e3)
+    }
+}
+
+fn stats(items: &[Item]) -> ([Real; 3], [Real; 3]) {
+    let n = items.len() as Real;
+    let mean = items.iter().map(|i| i.goal.translation).sum::<Vec3>() / n;
+    let var = items
+        .iter()
+        .map(|i| (i.goal.translation - mean).powf(2.0))
+        .sum::<Vec3>()
+        / n;
+    (mean.to_array(), var.max(Vec3::splat(1e-6)).powf(0.5).to_array())
+}
+
+/// A batch on `device`: context inputs and the regression/denoising targets.
+struct Batch {
+    mug: Tensor<3>,
+    rack_index: Tensor<1, Int>,
+    language: Tensor<2>,
+    pose: Tensor<2>,
+    t: Tensor<1>,
+    target: Tensor<2>,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn make_batch(
+    items: &[&Item],
+    lib: &AssetLibrary,
+    table: &EmbeddingTable,
+    cfg: &TrainedConfig,
+    scheduler: &HybridScheduler,
+    opts: &TrainOptions,
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+) -> Result<Batch> {
+    let mut clouds = Vec::with_capacity(items.len());
+    let mut lang = Vec::with_capacity(items.len() * cfg.net.language_dim);
+    let mut racks = Vec::with_capacity(items.len());
+    let (mut feats, mut ts, mut targets) = (Vec::new(), Vec::new(), Vec::new());
+    let t_max = scheduler.schedule().len();
+    for it in items {
+        let mug = &lib.mugs[it.mug];
+        // Re-observe from a fresh initial pose, then back into the mug frame.
+        let init = pose(random_rotation(rng), Vec3::new(0.4, 0.0, 0.2));
+        let world = observe(
+            mug,
+            &init,
+            &CloudOptions {
+                points: cfg.net.mug_points,
+                ..it.cloud
+            },
+            rng,
+        );
+        let inv = inverse(&init);
+        let local: Vec<Vec3> = world
+            .iter()
+            .map(|p| inv.transform_point(Vec3::from(*p)))
+            .collect();
+        clouds.push(resample(&local, cfg.net.mug_points, 1, rng)?);
+        let label = if rng.random_bool(opts.arbitrary_fraction) {
+            ARBITRARY
+        } else {
+            it.label.as_str()
+        };
+        lang.extend_from_slice(
+            table
+                .get(label)
+                .with_context(|| format!("label `{label}` not in the table"))?,
+        );
+        racks.push(it.rack as i64);
+        let goal = pose(it.goal.rotation, cfg.normalise(it.goal.translation));
+        for _ in 0..opts.draws {
+            match cfg.kind {
+                ModelKind::Diffusion => {
+                    let t = rng.random_range(1..=t_max);
+                    let (xt, noise) = scheduler.add_noise(&goal, t, rng)?;
+                    feats.extend(model::state_features(&xt));
+                    ts.push(t as f32 / t_max as f32);
+                    targets.extend(noise[0].to_array());
+                    targets.extend(noise[1].to_array());
+                }
+                ModelKind::Regression => {
+                    feats.extend([0.0; 9]);
+                    ts.push(0.0);
+                    targets.extend(goal.translation.to_array());
+                    targets.extend(so3_log(goal.rotation).to_array());
+                }
+            }
+        }
+    }
+    let b = items.len();
+    let m = b * opts.draws;
+    Ok(Batch {
+        mug: cloud_tensor(&clouds, device),
+        rack_index: Tensor::<1, Int>::from_ints(racks.as_slice(), device),
+        language: Tensor::<1>::from_floats(lang.as_slice(), device).reshape([b, cfg.net.language_dim]),
+        pose: Tensor::<1>::from_floats(feats.as_slice(), device).reshape([m, 9]),
+        t: Tensor::<1>::from_floats(ts.as_slice(), device),
+        target: Tensor::<1>::from_floats(targets.as_slice(), device).reshape([m, 6]),
+    })
+}
+
+/// Forward a batch: context tokens once per cloud, repeated for every draw.
+fn forward(model: &Denoiser, rack_clouds: &Tensor<3>, batch: &Batch, draws: usize, d: usize) -> Tensor<2> {
+    let b = batch.rack_index.dims()[0];
+    let racks = model
+        .rack_token(rack_clouds.clone())
+        .select(0, batch.rack_index.clone());
+    let (m, l) = model.mug_and_language_tokens(batch.mug.clone(), batch.language.clone());
+    let ctx = Tensor::stack::<3>(vec![m, racks, l], 1)
+        .unsqueeze_dim::<4>(1)
+        .expand([b as i64, draws as i64, 3, d as i64])
+        .reshape([b * draws, 3, d]);
+    model.step(ctx, batch.pose.clone(), batch.t.clone())
+}
+
+/// Learning rate: linear warm-up over the first epoch, cosine decay to 1 %.
+fn lr_at(opts: &TrainOptions, step: usize, total: usize, warmup: usize) -> f64 {
+    if step < warmup {
+        return opts.lr * (step + 1) as f64 / warmup as f64;
+    }
+    let p = (step - warmup) as f64 / (total - warmup).max(1) as f64;
+    opts.lr * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()))
+}
+
+/// Train and write `config.json`, `model.bpk`, `loss.csv` (and checkpoints) to `opts.out`.
+pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
+    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
+    let table = EmbeddingTable::load(&opts.assets.join("weights/language.json"))?;
+    let (train_items, val_items) = load_items(&lib, &opts.data)?;
+    let (mean, std) = stats(&train_items);
+    let cfg = TrainedConfig {
+        kind: opts.kind,
+        net: opts.net.clone(),
+        scheduler: SchedulerConfig::default_for(opts.train_steps),
+        translation_mean: mean,
+        translation_std: std,
+        language_encoder: table.encoder.clone(),
+        rack_cloud_seed: 7,
+        notes: serde_json::json!({}),
+    };
+    let scheduler = HybridScheduler::new(cfg.scheduler.clone())?;
+    let device = Device::flex();
+    let ad = device.clone().autodiff();
+    ad.seed(opts.seed);
+    let ckpt = opts.out.join("checkpoint");
+    let mut start_epoch = 0;
+    let mut model: Denoiser = cfg.net.init(&ad);
+    let mut logs: Vec<EpochLog> = Vec::new();
+    if opts.resume && ckpt.join(model::RECORD_FILE).exists() {
+        let (ccfg, _) = model::load(&ckpt, &device)?;
+        if ccfg.net != cfg.net || ccfg.kind != cfg.kind {
+            bail!(
+                "{}: checkpoint was trained with other settings; drop --resume or match them",
+                ckpt.display()
+            );
+        }
+        let record = burn::store::ModuleRecord::load(ckpt.join(model::RECORD_FILE))
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        model = model.load_record(record);
+        start_epoch = ccfg.notes["epoch"].as_u64().unwrap_or(0) as usize;
+        logs = read_csv(&opts.out.join("loss.csv"));
+    }
+    let rack_clouds: Vec<Vec<Vec3>> = lib.racks.iter().map(|r| Sampler::rack_cloud(&cfg, r)).collect();
+    let rack_t = cloud_tensor(&rack_clouds, &ad);
+    let rack_v = cloud_tensor(&rack_clouds, &device);
+    let mut optim = AdamWConfig::new().with_weight_decay(1e-4).init();
+    let loss_fn = SmoothL1LossConfig::new().init();
+    let per_epoch = train_items.len().div_ceil(opts.batch);
+    let total = per_epoch * opts.epochs;
+    let bar = if opts.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} it {elapsed} (eta {eta}) {msg}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("train {:?}", opts.kind).to_lowercase());
+    bar.set_position((start_epoch * per_epoch) as u64);
+    let d = cfg.net.d_model;
+    let t0 = Instant::now();
+    for epoch in start_epoch..opts.epochs {
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+        rng.set_stream(epoch as u64);
+        let mut order: Vec<&Item> = train_items.iter().collect();
+        order.shuffle(&mut rng);
+        let mut sum = 0.0;
+        for (i, chunk) in order.chunks(opts.batch).enumerate() {
+            let step = epoch * per_epoch + i;
+            let lr = lr_at(opts, step, total, per_epoch);
+            let batch = make_batch(chunk, &lib, &table, &cfg, &scheduler, opts, &mut rng, &ad)?;
+            let pred = forward(&model, &rack_t, &batch, opts.draws, d);
+            let loss = loss_fn.forward(pred, batch.target.clone()).mean();
+            let value = loss.clone().into_scalar::<f32>() as f64;
+            if !value.is_finite() {
+                bail!("loss became {value} at epoch {epoch}, iteration {i}; lower --lr");
+            }
+            sum += value;
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(lr, model, grads);
+            bar.inc(1);
+            bar.set_message(format!("epoch {} loss {:.4}", epoch + 1, sum / (i + 1) as f64));
+        }
+        let val = validate(
+            &model.valid(),
+            &rack_v,
+            &val_items,
+            &lib,
+            &table,
+            &cfg,
+            &scheduler,
+            opts,
+            &device,
+        )?;
+        logs.push(EpochLog {
+            epoch: epoch + 1,
+            train: sum / per_epoch as f64,
+            val,
+            lr: lr_at(opts, (epoch + 1) * per_epoch - 1, total, per_epoch),
+            seconds: t0.elapsed().as_secs_f64(),
+        });
+        write_csv(&opts.out.join("loss.csv"), &logs)?;
+        if (epoch + 1) % opts.checkpoint_every == 0 || epoch + 1 == opts.epochs {
+            let mut c = cfg.clone();
+            c.notes = serde_json::json!({ "epoch": epoch + 1 });
+            model::save(&ckpt, &c, model.valid())?;
+        }
+    }
+    bar.finish();
+    let mut final_cfg = cfg.clone();
+    let last = logs.last().copied();
+    final_cfg.notes = serde_json::json!({
+        "data": opts.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "epochs": opts.epochs,
+        "train_samples": train_items.len(),
+        "val_samples": val_items.len(),
+        "final_train_loss": last.map(|l| l.train),
+        "final_val_loss": last.map(|l| l.val),
+        "train_seconds": last.map(|l| l.seconds),
+        "seed": opts.seed,
+    });
+    model::save(&opts.out, &final_cfg, model.valid())?;
+    crate::plot::loss_curve(&logs, &opts.out.join("loss.png"))?;
+    Ok(logs)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn validate(
+    model: &Denoiser,
+    rack_clouds: &Tensor<3>,
+    items: &[Item],
+    lib: &AssetLibrary,
+    table: &EmbeddingTable,
+    cfg: &TrainedConfig,
+    scheduler: &HybridScheduler,
+    opts: &TrainOptions,
+    device: &Device,
+) -> Result<f64> {
+    if items.is_empty() {
+        return Ok(f64::NAN);
+    }
+    // A fixed seed: the validation loss of two epochs is comparable.
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xfeed);
+    let loss_fn = SmoothL1LossConfig::new().init();
+    let refs: Vec<&Item> = items.iter().collect();
+    let mut sum = 0.0;
+    let mut n = 0;
+    for chunk in refs.chunks(opts.batch) {
+        let batch = make_batch(chunk, lib, table, cfg, scheduler, opts, &mut rng, device)?;
+        let pred = forward(model, rack_clouds, &batch, opts.draws, cfg.net.d_model);
+        sum += loss_fn.forward(pred, batch.target).mean().into_scalar::<f32>() as f64;
+        n += 1;
+    }
+    Ok(sum / n as f64)
+}
+
+fn write_csv(path: &Path, logs: &[EpochLog]) -> Result<()> {
+    let mut f = std::fs::File::create(path).with_context(|| format!("writing {}", path.display()))?;
+    writeln!(f, "epoch,train_loss,val_loss,lr,seconds")?;
+    for l in logs {
+        writeln!(
+            f,
+            "{},{:.6},{:.6},{:.3e},{:.1}",
+            l.epoch, l.train, l.val, l.lr, l.seconds
+        )?;
+    }
+    Ok(())
+}
+
+fn read_csv(path: &Path) -> Vec<EpochLog> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            Some(EpochLog {
+                epoch: v.first()?.parse().ok()?,
+                train: v.get(1)?.parse().ok()?,
+                val: v.get(2)?.parse().ok()?,
+                lr: v.get(3)?.parse().ok()?,
+                seconds: v.get(4)?.parse().ok()?,
+            })
+        })
+        .collect()
+}

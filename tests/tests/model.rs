@@ -1,0 +1,131 @@
+//! The shipped weights: they load, they ground the instructions, and before any
+//! GDC correction most candidates already thread the named hook's handle.
+//! Bad weights and bad clouds give clear errors.
+
+use burn::prelude::Device;
+use lhgd_engine::geometry::{Pose, Vec3};
+use lhgd_engine::language::{EmbeddingTable, ground};
+use lhgd_engine::model::{self, ModelError, Sampler};
+use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::scene::success::hook_through_handle;
+use lhgd_tests::committed_assets;
+use rand::SeedableRng;
+
+fn sampler(lib: &AssetLibrary) -> Sampler {
+    let device = Device::flex();
+    let (cfg, net) =
+        model::load(&committed_assets().join("weights/lhgd"), &device).expect("shipped weights load");
+    let racks: Vec<_> = lib.racks.iter().collect();
+    Sampler::new(cfg, net, &racks, &device).unwrap()
+}
+
+/// Fraction of 32 candidates per hook instruction, on a seen mug, threaded through
+/// the named hook before correction (the smoke bar is 50 %).
+#[test]
+fn shipped_diffusion_model_threads_the_named_hook() {
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let s = sampler(&lib);
+    let mug = lib.mug("mug_train_000").unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let cloud = mug.sample_cloud(1024, &mut rng);
+    let mut reqs = Vec::new();
+    let mut which = Vec::new();
+    for rack in &lib.racks {
+        let labels: Vec<&str> = rack.hooks.iter().map(|h| h.label.as_str()).collect();
+        for (h, label) in labels.iter().enumerate() {
+            let g = ground(&format!("place the mug on the {label} rack"), &labels).unwrap();
+            let emb = table.get(&g.label).unwrap();
+            reqs.push(
+                s.prepare(&cloud, &rack.meta.id, emb, 32, 100 + reqs.len() as u64)
+                    .unwrap(),
+            );
+            which.push((rack, h));
+        }
+    }
+    let out = s.sample(&reqs).unwrap();
+    let mut report = Vec::new();
+    let mut total = 0;
+    for (poses, (rack, h)) in out.iter().zip(&which) {
+        assert_eq!(poses.len(), 32);
+        let ok = poses
+            .iter()
+            .filter(|p| hook_through_handle(mug, p, rack, *h, &Pose::IDENTITY))
+            .count();
+        total += ok;
+        report.push(format!("{}/{}: {ok}/32", rack.meta.id, rack.hooks[*h].label));
+    }
+    let rate = total as f64 / (32.0 * which.len() as f64);
+    assert!(
+        rate >= 0.5,
+        "threaded before GDC: {:.0} % ({})",
+        rate * 100.0,
+        report.join(", ")
+    );
+}
+
+#[test]
+fn same_seed_same_poses_and_batch_mates_do_not_matter() {
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let s = sampler(&lib);
+    let mug = lib.mug("mug_unseen_000").unwrap();
+    let cloud = mug.sample_cloud(700, &mut rand_chacha::ChaCha8Rng::seed_from_u64(2));
+    let emb = table.get("higher").unwrap();
+    let a = s.prepare(&cloud, "rack_height", emb, 4, 9).unwrap();
+    let b = s
+        .prepare(&cloud, "rack_curve", table.get("curved").unwrap(), 3, 10)
+        .unwrap();
+    let alone = s.sample(std::slice::from_ref(&a)).unwrap();
+    let together = s.sample(&[b, a.clone()]).unwrap();
+    let again = s.sample(&[a]).unwrap();
+    assert_eq!(alone, again, "same seed, same poses");
+    for (p, q) in alone[0].iter().zip(&together[1]) {
+        assert!(p.translation.distance(q.translation) < 1e-4, "{p:?} vs {q:?}");
+    }
+}
+
+#[test]
+fn bad_weights_and_clouds_are_clear_errors() {
+    let device = Device::flex();
+    let missing = model::load(std::path::Path::new("/nonexistent/weights"), &device)
+        .err()
+        .unwrap();
+    assert!(matches!(missing, ModelError::MissingWeights { .. }), "{missing}");
+    // A config.json from another architecture beside this record.
+    let dir = tempfile::tempdir().unwrap();
+    let src = committed_assets().join("weights/lhgd");
+    std::fs::copy(src.join(model::RECORD_FILE), dir.path().join(model::RECORD_FILE)).unwrap();
+    let mut cfg = model::TrainedConfig::load(&src).unwrap();
+    cfg.net.d_model = 64;
+    cfg.save(dir.path()).unwrap();
+    let err = model::load(dir.path(), &device).err().unwrap();
+    assert!(matches!(err, ModelError::Mismatch { .. }), "{err}");
+    assert!(err.to_string().contains("does not match config.json"), "{err}");
+
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let s = sampler(&lib);
+    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let emb = table.get("higher").unwrap();
+    let mut cloud = vec![Vec3::new(0.01, 0.0, 0.02); 600];
+    cloud[5].y = f32::NAN;
+    assert!(matches!(
+        s.prepare(&cloud, "rack_height", emb, 2, 0),
+        Err(ModelError::NonFinite(5))
+    ));
+    let few = vec![Vec3::ZERO; 10];
+    assert!(matches!(
+        s.prepare(&few, "rack_height", emb, 2, 0),
+        Err(ModelError::TooFewPoints { found: 10, .. })
+    ));
+    assert!(matches!(
+        s.prepare(&cloud[6..], "rack_red", emb, 2, 0),
+        Err(ModelError::UnknownRack(_))
+    ));
+    assert!(matches!(
+        s.prepare(&cloud[6..], "rack_height", &emb[..10], 2, 0),
+        Err(ModelError::EmbeddingSize { .. })
+    ));
+    // 100 real points are resampled with replacement to the model's size, not rejected.
+    assert!(s.prepare(&cloud[6..106], "rack_height", emb, 2, 0).is_ok());
+}
