@@ -20,6 +20,28 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// End to end: plan goal poses for every instruction of every rack, check them
+    /// (success test, physics drop test) and render the best.
+    Demo {
+        #[arg(long, default_value = "assets")]
+        assets: PathBuf,
+        #[arg(long, default_value = "assets/weights/lhgd")]
+        weights: PathBuf,
+        #[arg(long, default_value = "mug_unseen_000")]
+        mug: String,
+        #[arg(long, default_value_t = 32)]
+        k: usize,
+        /// Reverse-diffusion steps (default: as trained).
+        #[arg(long)]
+        steps: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value = "demo.png")]
+        out: PathBuf,
+        /// Treat the mug as unknown: collision checks on its dilated cloud.
+        #[arg(long)]
+        unknown_mug: bool,
+    },
     /// Generate the procedural mugs and racks (OBJ + JSON) from a seed.
     Assets {
         /// Output folder.
@@ -148,6 +170,25 @@ enum ModelArg {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo {
+            assets,
+            weights,
+            mug,
+            k,
+            steps,
+            seed,
+            out,
+            unknown_mug,
+        } => cmd::demo::run(&cmd::demo::Options {
+            assets: &assets,
+            weights: &weights,
+            mug: &mug,
+            k,
+            steps,
+            seed,
+            out_png: &out,
+            unknown_mug,
+        }),
         Command::Assets {
             out,
             seed,

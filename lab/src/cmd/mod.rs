@@ -2,4 +2,5 @@
 
 pub mod assets;
 pub mod dataset;
+pub mod demo;
 pub mod show_scene;

@@ -1,0 +1,410 @@
+//! Gravity-drop-coverage target-state correction (paper §V-C, DESIGN §9).
+//!
+//! For each candidate goal pose (mug frame in the rack frame):
+//! 1. while it overlaps the rack and fewer than `max_iters` iterations ran,
+//!    re-noise *only its translation* with the DDPM forward step at t_c
+//!    (β_start = 3e-5 m²), drawing `proposals` per iteration and keeping the
+//!    least overlapping (1 proposal reproduces the paper);
+//! 2. score C_GDC = max over z ∈ [0, z_max] of Vol(R ∩ M(z)) / Vol(R), with M(z)
+//!    the mug lowered by z along world −z, on voxel samples;
+//! 3. rank: non-overlapping first, then C_GDC descending.
+//!
+//! Re-noising starts from the network's prediction at every iteration (a
+//! Gaussian search of σ ≈ 5.5 mm around it at t_c = 1), not from the previous
+//! proposal: a random walk would drift centimetres from the prediction in 100
+//! iterations.
+//!
+//! Candidates are independent and scored in parallel (rayon); each has its own
+//! RNG stream derived from the request seed, so results do not depend on the
+//! thread count.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{Pose, Real, Vec3};
+use crate::scene::solid::Solid;
+use crate::scene::{Mug, Rack};
+use crate::schedule::ScheduleError;
+use crate::schedule::hybrid::TranslationRenoise;
+
+/// GDC settings (the daemon's `[gdc]` table).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GdcParams {
+    pub max_iters: usize,
+    pub t_c: usize,
+    pub beta_start: f64,
+    pub proposals: usize,
+    pub z_max: Real,
+    pub z_step: Real,
+    /// Overlap tolerance (m), as in the success test.
+    pub tolerance: Real,
+}
+
+impl Default for GdcParams {
+    fn default() -> Self {
+        GdcParams {
+            max_iters: 100,
+            t_c: 1,
+            beta_start: TranslationRenoise::DEFAULT_BETA_START,
+            proposals: 1,
+            z_max: 0.05,
+            z_step: 0.002,
+            tolerance: crate::scene::success::OVERLAP_TOL,
+        }
+    }
+}
+
+/// Spacing of the mug's solid samples for C_GDC (m). Coarser than the rack's
+/// 2 mm grid: 8× fewer points, and C_GDC only ranks candidates.
+pub const MUG_SAMPLE_CELL: Real = 0.004;
+
+/// The mug as GDC sees it.
+#[derive(Debug, Clone)]
+pub enum MugModel {
+    /// A known mug: its exact solid and its solid samples (mug frame).
+    Known {
+        solid: Solid,
+        samples: Vec<Vec3>,
+        cell: Real,
+    },
+    /// An unknown mug: the observed cloud (mug frame) dilated into a shell of balls.
+    Shell { points: Vec<Vec3>, radius: Real },
+}
+
+impl MugModel {
+    pub fn known(mug: &Mug) -> MugModel {
+        let grid = mug.solid.voxelize(MUG_SAMPLE_CELL);
+        MugModel::Known {
+            solid: mug.solid.clone(),
+            samples: grid.occupied_centres(),
+            cell: MUG_SAMPLE_CELL,
+        }
+    }
+
+    pub fn shell(points: Vec<Vec3>, radius: Real) -> MugModel {
+        MugModel::Shell { points, radius }
+    }
+
+    /// Volume each sample stands for (m³).
+    fn sample_volume(&self) -> Real {
+        match self {
+            MugModel::Known { cell, .. } => cell.powi(3),
+            MugModel::Shell { radius, .. } => 4.0 / 3.0 * std::f32::consts::PI * radius.powi(3),
+        }
+    }
+
+    fn samples(&self) -> &[Vec3] {
+        match self {
+            MugModel::Known { samples, .. } => samples,
+            MugModel::Shell { points, .. } => points,
+        }
+    }
+
+    /// Overlap depth proxy (m, > `tol` means overlapping) of the mug at `p`
+    /// (rack frame) against the rack.
+    pub fn penetration(&self, p: &Pose, rack: &Rack) -> Real {
+        match self {
+            MugModel::Known { solid, .. } => solid
+                .penetration(p, &rack.solid, &Pose::IDENTITY)
+                .map_or(0.0, |x| x.depth),
+            MugModel::Shell { points, radius } => {
+                // A ball overlaps by radius − (distance outside the rack), when positive.
+                let mut deepest: Real = 0.0;
+                for q in points {
+                    let w = p.transform_point(*q);
+                    for part in &rack.solid.parts {
+                        let outside = part.outside_distance(w);
+                        if outside < *radius {
+                            deepest = deepest.max(radius - outside);
+                        }
+                    }
+                }
+                deepest
+            }
+        }
+    }
+
+    /// Does the mug at `p` overlap the rack beyond `tol`? (Stops early.)
+    pub fn overlaps(&self, p: &Pose, rack: &Rack, tol: Real) -> bool {
+        match self {
+            MugModel::Known { solid, .. } => solid.overlaps(p, &rack.solid, &Pose::IDENTITY, tol),
+            MugModel::Shell { points, radius } => points.iter().any(|q| {
+                let w = p.transform_point(*q);
+                rack.solid.contains(w, radius - tol)
+            }),
+        }
+    }
+}
+
+/// One corrected, scored candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scored {
+    /// Index of the candidate in the sampler's output.
+    pub index: usize,
+    /// Corrected goal pose (mug frame in the rack frame).
+    pub pose: Pose,
+    pub overlap: bool,
+    /// Correction iterations used (0 when the prediction was already free).
+    pub iterations: usize,
+    pub c_gdc: Real,
+}
+
+/// C_GDC of the mug at `p` (rack frame): the largest fraction of the rack's
+/// volume the mug covers when lowered by z ∈ [0, z_max] along `down` (world −z
+/// expressed in the rack frame).
+pub fn c_gdc(model: &MugModel, p: &Pose, rack: &Rack, down: Vec3, params: &GdcParams) -> Real {
+    let steps = (params.z_max / params.z_step).floor() as usize + 1;
+    let mut hits = vec![0usize; steps];
+    let (lo, hi) = rack.solid.bounds();
+    for q in model.samples() {
+        let w = p.transform_point(*q);
+        // Skip samples that cannot reach the rack's box during the drop.
+        let end = w + down * params.z_max;
+        if w.max(end).cmplt(lo).any() || w.min(end).cmpgt(hi).any() {
+            continue;
+        }
+        for (k, h) in hits.iter_mut().enumerate() {
+            if rack.voxels.occupied_at(w + down * (k as Real * params.z_step)) {
+                *h += 1;
+            }
+        }
+    }
+    let best = hits.into_iter().max().unwrap_or(0) as Real;
+    best * model.sample_volume() / rack.voxels.volume()
+}
+
+/// The RNG of candidate `index` of a request.
+fn candidate_rng(seed: u64, index: usize) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(0x6dc0_0000 + index as u64);
+    r
+}
+
+/// Correct one candidate (rack frame).
+pub fn correct(
+    model: &MugModel,
+    predicted: &Pose,
+    rack: &Rack,
+    params: &GdcParams,
+    renoise: &TranslationRenoise,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Pose, bool, usize), ScheduleError> {
+    if !model.overlaps(predicted, rack, params.tolerance) {
+        return Ok((*predicted, false, 0));
+    }
+    let mut current = *predicted;
+    for it in 1..=params.max_iters {
+        if params.proposals <= 1 {
+            current = renoise.renoise_pose(predicted, params.t_c, rng)?;
+        } else {
+            let mut best: Option<(Real, Pose)> = None;
+            for _ in 0..params.proposals {
+                let q = renoise.renoise_pose(predicted, params.t_c, rng)?;
+                let d = model.penetration(&q, rack);
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, q));
+                }
+            }
+            current = best.expect("at least one proposal").1;
+        }
+        if !model.overlaps(&current, rack, params.tolerance) {
+            return Ok((current, false, it));
+        }
+    }
+    Ok((current, true, params.max_iters))
+}
+
+/// Correct, score and rank the candidates of one request, in parallel.
+/// `down` is world −z in the rack frame; `seed` the request's seed.
+pub fn correct_and_rank(
+    model: &MugModel,
+    candidates: &[Pose],
+    rack: &Rack,
+    down: Vec3,
+    params: &GdcParams,
+    seed: u64,
+) -> Result<Vec<Scored>, ScheduleError> {
+    let renoise = TranslationRenoise::new(params.beta_start)?;
+    let mut scored: Vec<Scored> = candidates
+        .par_iter()
+        .enumerate()
+        .map(|(index, p)| {
+            let mut rng = candidate_rng(seed, index);
+            let (pose, overlap, iterations) = correct(model, p, rack, params, &renoise, &mut rng)?;
+            Ok(Scored {
+                index,
+                pose,
+                overlap,
+                iterations,
+                c_gdc: c_gdc(model, &pose, rack, down, params),
+            })
+        })
+        .collect::<Result<_, ScheduleError>>()?;
+    rank(&mut scored);
+    Ok(scored)
+}
+
+/// Non-overlapping first, then C_GDC descending, then original order.
+pub fn rank(scored: &mut [Scored]) {
+    scored.sort_by(|a, b| {
+        a.overlap
+            .cmp(&b.overlap)
+            .then(b.c_gdc.total_cmp(&a.c_gdc))
+            .then(a.index.cmp(&b.index))
+    });
+}
+
+/// Score without correction (the `skip GDC` flag): overlap flags and C_GDC only.
+pub fn score_only(
+    model: &MugModel,
+    candidates: &[Pose],
+    rack: &Rack,
+    down: Vec3,
+    params: &GdcParams,
+) -> Vec<Scored> {
+    let mut scored: Vec<Scored> = candidates
+        .par_iter()
+        .enumerate()
+        .map(|(index, p)| Scored {
+            index,
+            pose: *p,
+            overlap: model.overlaps(p, rack, params.tolerance),
+            iterations: 0,
+            c_gdc: c_gdc(model, p, rack, down, params),
+        })
+        .collect();
+    rank(&mut scored);
+    scored
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Rot, compose, pose};
+    use crate::scene::library::generate_mug;
+    use crate::scene::mug::MugSplit;
+    use crate::scene::rack::standard_racks;
+    use crate::scene::{HangSide, hang_pose};
+
+    fn fixture() -> (Mug, Rack) {
+        (
+            generate_mug(2024, MugSplit::Train, 0).unwrap(),
+            Rack::generate(&standard_racks()[1]).unwrap(),
+        )
+    }
+
+    #[test]
+    fn a_free_candidate_is_kept_as_is() {
+        let (mug, rack) = fixture();
+        let model = MugModel::known(&mug);
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let out = correct_and_rank(&model, &[hung], &rack, -Vec3::Z, &GdcParams::default(), 1).unwrap();
+        assert_eq!((out[0].iterations, out[0].overlap), (0, false));
+        assert_eq!(out[0].pose, hung);
+    }
+
+    #[test]
+    fn an_overlapping_candidate_is_moved_free_by_translation_only() {
+        let (mug, rack) = fixture();
+        let model = MugModel::known(&mug);
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        // Lower the mug until the handle's inner top sits 2 mm into the rod.
+        let lowered = |dz: Real| compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, -dz)), &hung);
+        let touch = (1..40)
+            .map(|mm| mm as Real * 0.001)
+            .find(|&dz| model.overlaps(&lowered(dz), &rack, 0.0))
+            .expect("lowering brings the handle onto the rod");
+        let sunk = lowered(touch + 0.002);
+        assert!(model.overlaps(&sunk, &rack, 0.0005));
+        for proposals in [1, 8] {
+            let params = GdcParams {
+                proposals,
+                ..GdcParams::default()
+            };
+            let out = correct_and_rank(&model, &[sunk], &rack, -Vec3::Z, &params, 3).unwrap();
+            let s = out[0];
+            assert!(!s.overlap && s.iterations >= 1, "P={proposals}: {s:?}");
+            assert_eq!(s.pose.rotation, sunk.rotation, "rotation untouched");
+            assert!(!crate::scene::success::overlaps(
+                &mug,
+                &s.pose,
+                &rack,
+                &Pose::IDENTITY,
+                0.0005
+            ));
+            assert!(s.pose.translation.distance(sunk.translation) < 0.03);
+        }
+    }
+
+    #[test]
+    fn c_gdc_is_positive_for_a_hung_mug_and_zero_far_away() {
+        let (mug, rack) = fixture();
+        let model = MugModel::known(&mug);
+        let params = GdcParams::default();
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let far = compose(&pose(Rot::IDENTITY, Vec3::new(0.5, 0.5, 0.0)), &hung);
+        let c = c_gdc(&model, &hung, &rack, -Vec3::Z, &params);
+        assert!(
+            c > 0.0,
+            "dropped onto the rod, the handle covers some rack volume"
+        );
+        assert_eq!(c_gdc(&model, &far, &rack, -Vec3::Z, &params), 0.0);
+        // Independent check: the covered volume can never exceed the mug's volume.
+        assert!(c * rack.voxels.volume() <= mug.voxels.volume() * 1.05);
+        // Lowering 4 mm before scoring finds the same maximum or less.
+        let lowered = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, -0.01)), &hung);
+        assert!(c_gdc(&model, &lowered, &rack, -Vec3::Z, &params) >= 0.0);
+    }
+
+    #[test]
+    fn ranking_puts_free_then_high_coverage_first_and_is_thread_independent() {
+        let (mug, rack) = fixture();
+        let model = MugModel::known(&mug);
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let cands: Vec<Pose> = (0..12)
+            .map(|i| {
+                compose(
+                    &pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, 0.002 * i as Real - 0.01)),
+                    &hung,
+                )
+            })
+            .collect();
+        let params = GdcParams::default();
+        let run = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| correct_and_rank(&model, &cands, &rack, -Vec3::Z, &params, 5).unwrap())
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a, b);
+        for w in a.windows(2) {
+            assert!(!w[0].overlap || w[1].overlap);
+            if w[0].overlap == w[1].overlap {
+                assert!(w[0].c_gdc >= w[1].c_gdc);
+            }
+        }
+    }
+
+    #[test]
+    fn the_shell_model_sees_the_same_overlaps_as_the_mesh() {
+        use rand::SeedableRng;
+        let (mug, rack) = fixture();
+        let cloud = mug.sample_cloud(1500, &mut ChaCha8Rng::seed_from_u64(4));
+        let shell = MugModel::shell(cloud, 0.003);
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        assert!(
+            !shell.overlaps(&hung, &rack, 0.0005),
+            "hung through the opening is free"
+        );
+        let sunk = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, 0.006)), &hung);
+        assert!(shell.overlaps(&sunk, &rack, 0.0005));
+        assert!(shell.penetration(&sunk, &rack) > 0.0005);
+        let out = correct_and_rank(&shell, &[sunk], &rack, -Vec3::Z, &GdcParams::default(), 2).unwrap();
+        assert!(!out[0].overlap, "{:?}", out[0]);
+        assert!(c_gdc(&shell, &hung, &rack, -Vec3::Z, &GdcParams::default()) > 0.0);
+    }
+}

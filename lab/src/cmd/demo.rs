@@ -1,0 +1,175 @@
+//! `lhgd demo`: the whole system in one command. Loads the pipeline (assets,
+//! shipped weights, IGSO(3) tables, GDC models), asks for K goal poses for every
+//! instruction of every rack — plus the paper's wrong "red rack" — for one mug
+//! at a random pose in front of a randomly placed rack, checks each answer with
+//! the success test and the physics drop test, and renders the best candidates.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use burn::prelude::Device;
+use lhgd_engine::gdc::GdcParams;
+use lhgd_engine::geometry::{Rot, Vec3, pose, random_rotation};
+use lhgd_engine::language::sentence;
+use lhgd_engine::pipeline::{GoalQuery, Instruction, Pipeline, PipelineConfig};
+use lhgd_engine::scene::mesh::TriMesh;
+use lhgd_engine::scene::success::verdict;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::physics::drop_test;
+use crate::render::{Camera, Drawable, PALETTE, RACK_GREY, render, tile};
+use crate::table;
+
+pub struct Options<'a> {
+    pub assets: &'a Path,
+    pub weights: &'a Path,
+    pub mug: &'a str,
+    pub k: usize,
+    pub steps: Option<usize>,
+    pub seed: u64,
+    pub out_png: &'a Path,
+    /// Treat the mug as unknown (GDC on its dilated cloud instead of its mesh).
+    pub unknown_mug: bool,
+}
+
+pub fn run(o: &Options<'_>) -> Result<String> {
+    let cfg = PipelineConfig {
+        assets: o.assets.to_path_buf(),
+        weights: o.weights.to_path_buf(),
+        racks: vec![],
+        known_mugs: vec!["*".into()],
+        steps: o.steps,
+        gdc: GdcParams::default(),
+        shell_radius: 0.003,
+        max_k: lhgd_shared::limits::MAX_K,
+        max_points: lhgd_shared::limits::MAX_POINTS,
+    };
+    let t = std::time::Instant::now();
+    let p = Pipeline::load(cfg, &Device::flex()).context("loading the pipeline")?;
+    let load_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mug = p.assets.mug(o.mug)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
+    let mut rows = vec![
+        [
+            "instruction",
+            "answer",
+            "top-1 hook",
+            "top-1 success",
+            "top-1 drop test",
+            "threaded (raw)",
+            "free",
+            "ms",
+        ]
+        .map(String::from)
+        .to_vec(),
+    ];
+    let mut panels = Vec::new();
+    let mut ok_top1 = 0;
+    let mut asked = 0;
+    for rack in &p.assets.racks {
+        let rack_pose = pose(
+            Rot::from_rotation_z(rng.random_range(-3.1..3.1)),
+            Vec3::new(rng.random_range(0.4..0.8), rng.random_range(-0.3..0.3), 0.0),
+        );
+        let mug_pose = pose(random_rotation(&mut rng), Vec3::new(0.3, -0.3, 0.2));
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(1024, &mut rng)
+            .into_iter()
+            .map(|q| mug_pose.transform_point(q))
+            .collect();
+        let mut instructions: Vec<String> = rack.hooks.iter().map(|h| sentence(&h.label)).collect();
+        instructions.push(sentence("arbitrary"));
+        if rack.meta.id == "rack_height" {
+            instructions.push("place the mug on the red rack".into());
+        }
+        let mut meshes: Vec<(TriMesh, [u8; 3])> = vec![(rack.mesh.transformed(&rack_pose), RACK_GREY)];
+        for (qi, text) in instructions.iter().enumerate() {
+            let q = GoalQuery {
+                rack: rack.meta.id.clone(),
+                rack_pose,
+                mug_pose: Some(mug_pose),
+                known_mug: (!o.unknown_mug).then(|| o.mug.to_string()),
+                instruction: Instruction::Text(text.clone()),
+                cloud: cloud.clone(),
+                k: o.k,
+                seed: o.seed * 1000 + qi as u64,
+                skip_gdc: false,
+            };
+            let raw = p
+                .plan(&[GoalQuery {
+                    skip_gdc: true,
+                    ..q.clone()
+                }])
+                .remove(0);
+            match p.plan(&[q]).remove(0) {
+                Err(e) => rows.push(vec![
+                    text.clone(),
+                    format!("rejected ({:?})", e.status()),
+                    "-".into(),
+                    "-".into(),
+                    "-".into(),
+                    "-".into(),
+                    "-".into(),
+                    "-".into(),
+                ]),
+                Ok(a) => {
+                    asked += 1;
+                    let best = a.candidates[0];
+                    let v = verdict(mug, &best.goal, rack, &rack_pose);
+                    let drop = drop_test(mug, &best.goal, rack, &rack_pose);
+                    let named = a.hook.as_ref().and_then(|h| rack.hook_index(h));
+                    let right = named.is_none_or(|h| v.hook == Some(h));
+                    if v.success && right {
+                        ok_top1 += 1;
+                    }
+                    let threaded = raw
+                        .as_ref()
+                        .map(|r| {
+                            r.candidates
+                                .iter()
+                                .filter(|c| {
+                                    let vv = verdict(mug, &c.goal, rack, &rack_pose);
+                                    vv.hook.is_some() && named.is_none_or(|h| vv.hook == Some(h))
+                                })
+                                .count()
+                        })
+                        .unwrap_or(0);
+                    rows.push(vec![
+                        text.clone(),
+                        format!("{} candidates", a.candidates.len()),
+                        rack.hooks[best.hook].label.clone(),
+                        if v.success && right { "yes" } else { "no" }.into(),
+                        if drop.hangs { "hangs" } else { "falls" }.into(),
+                        format!("{threaded}/{}", o.k),
+                        format!("{}/{}", a.candidates.iter().filter(|c| !c.overlap).count(), o.k),
+                        format!("{:.1}", a.timings.total_us as f64 / 1e3),
+                    ]);
+                    if qi < rack.hooks.len() {
+                        meshes.push((mug.mesh.transformed(&best.goal), PALETTE[qi % PALETTE.len()]));
+                    }
+                }
+            }
+        }
+        let items: Vec<Drawable<'_>> = meshes
+            .iter()
+            .map(|(m, c)| Drawable { mesh: m, colour: *c })
+            .collect();
+        panels.push(render(&items, &Camera::default(), 420, 420));
+    }
+    tile(&panels, 3)
+        .save(o.out_png)
+        .with_context(|| format!("writing {}", o.out_png.display()))?;
+    Ok(format!(
+        "pipeline loaded in {load_ms:.0} ms; mug {} ({}), K = {}\n{}\ntop-1 success on the named hook: {ok_top1}/{asked}\nwrote {} (top-1 goal of each hook instruction)\n",
+        o.mug,
+        if o.unknown_mug {
+            "treated as unknown: GDC on its dilated cloud"
+        } else {
+            "known: GDC on its mesh"
+        },
+        o.k,
+        table::format(&rows),
+        o.out_png.display()
+    ))
+}
