@@ -6,6 +6,9 @@
 
 use std::path::{Path, PathBuf};
 
+use burn::prelude::Device;
+use lhgd_engine::gdc::GdcParams;
+use lhgd_engine::pipeline::{Pipeline, PipelineConfig};
 use lhgd_engine::scene::AssetLibrary;
 use lhgd_shared::limits;
 use serde::Deserialize;
@@ -20,7 +23,8 @@ pub struct Config {
     /// Folder made by `lhgd assets`.
     pub assets: PathBuf,
     /// Folder with the trained weights (burn record + config.json).
-    pub weights: Option<PathBuf>,
+    #[serde(default = "default_weights")]
+    pub weights: PathBuf,
     /// Worker threads for diffusion and GDC (0 = all cores).
     #[serde(default)]
     pub threads: usize,
@@ -39,6 +43,10 @@ pub struct Config {
     pub batching: Batching,
     #[serde(default)]
     pub iceoryx2: Iceoryx2,
+}
+
+fn default_weights() -> PathBuf {
+    PathBuf::from("../assets/weights/lhgd")
 }
 
 fn default_service() -> String {
@@ -162,6 +170,8 @@ pub enum ConfigError {
         key: &'static str,
         problem: String,
     },
+    #[error("{path}: loading the model: {message}")]
+    Model { path: PathBuf, message: String },
     #[error("{path}: loading assets: {source}")]
     Assets {
         path: PathBuf,
@@ -170,10 +180,10 @@ pub enum ConfigError {
     },
 }
 
-/// A config that passed every stage, with its assets loaded.
+/// A config that passed every stage, with its pipeline loaded.
 pub struct Checked {
     pub config: Config,
-    pub assets: AssetLibrary,
+    pub pipeline: Pipeline,
 }
 
 impl Config {
@@ -189,7 +199,7 @@ impl Config {
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
         config.assets = base.join(&config.assets);
-        config.weights = config.weights.map(|w| base.join(w));
+        config.weights = base.join(&config.weights);
         Ok(config)
     }
 
@@ -281,6 +291,39 @@ impl Config {
                 })?;
             }
         }
-        Ok(Checked { config: self, assets })
+        // Stage 4: the model, its tables, the GDC models — exactly what serving uses.
+        let pipeline =
+            Pipeline::load(self.pipeline_config(), &Device::flex()).map_err(|e| ConfigError::Model {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
+        drop(assets);
+        Ok(Checked {
+            config: self,
+            pipeline,
+        })
+    }
+
+    /// The engine's view of this configuration.
+    pub fn pipeline_config(&self) -> PipelineConfig {
+        PipelineConfig {
+            assets: self.assets.clone(),
+            weights: self.weights.clone(),
+            racks: self.racks.clone(),
+            known_mugs: self.known_mugs.clone(),
+            steps: Some(self.diffusion.steps),
+            gdc: GdcParams {
+                max_iters: self.gdc.max_iters,
+                t_c: self.gdc.t_c,
+                beta_start: self.gdc.beta_start as f64,
+                proposals: self.gdc.proposals,
+                z_max: self.gdc.z_max,
+                z_step: self.gdc.z_step,
+                ..GdcParams::default()
+            },
+            shell_radius: self.gdc.shell_radius,
+            max_k: self.request.max_k,
+            max_points: self.request.max_points,
+        }
     }
 }

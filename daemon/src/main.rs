@@ -39,16 +39,18 @@ fn main() -> ExitCode {
         }
     };
     let c = &checked.config;
+    let assets = &checked.pipeline.assets;
     println!(
-        "config ok: {} racks ({}), {} known mugs, {} assets, service `{}`, K={} (max {}), {} steps, {} threads, loaded in {:.0} ms",
+        "config ok: {} racks ({}), {} known mugs, {} assets, weights {}, service `{}`, K={} (max {}), {} steps, {} threads, loaded in {:.0} ms",
         c.racks.len(),
         c.racks.join(", "),
         if c.known_mugs == ["*"] {
-            checked.assets.mugs.len()
+            assets.mugs.len()
         } else {
             c.known_mugs.len()
         },
-        checked.assets.mugs.len() + checked.assets.racks.len(),
+        assets.mugs.len() + assets.racks.len(),
+        c.weights.display(),
         c.service,
         c.request.default_k,
         c.request.max_k,
@@ -131,6 +133,10 @@ mod tests {
             (
                 "assets = \"/nonexistent\"\nracks = [\"rack_height\"]\n",
                 "index.json",
+            ),
+            (
+                "assets = \"ASSETS\"\nweights = \"/nonexistent\"\nracks = [\"rack_height\"]\n",
+                "weights folder not found",
             ),
         ];
         for (text, needle) in cases {

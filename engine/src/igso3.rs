@@ -294,25 +294,23 @@ mod tests {
         h / 6.0 * (f(a) + 4.0 * f(a + 0.5 * h) + f(a + h))
     }
 
-    #[test]
-    fn large_variance_approaches_the_haar_measure() {
-        // Haar angle CDF: (ω − sin ω)/π. At ε² = 10 the l = 1 term is e^{-20}·3.
-        let table = Igso3::new(10.0).unwrap();
-        let d = (1..1000)
+    /// Largest gap between a table's angle CDF and the Haar CDF (ω − sin ω)/π.
+    fn haar_gap(table: &Igso3) -> f64 {
+        (1..1000)
             .map(|i| {
                 let w = PI * i as f64 / 1000.0;
                 (table.cdf(w) - (w - w.sin()) / PI).abs()
             })
-            .fold(0.0, f64::max);
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn large_variance_approaches_the_haar_measure() {
+        // At ε² = 10 the l = 1 term is e^{-20}·3.
+        let d = haar_gap(&Igso3::new(10.0).unwrap());
         assert!(d < 1e-5, "max CDF gap to Haar {d}");
         // And ε² = 2 is already within a few percent.
-        let t2 = Igso3::new(2.0).unwrap();
-        let d2 = (1..1000)
-            .map(|i| {
-                let w = PI * i as f64 / 1000.0;
-                (t2.cdf(w) - (w - w.sin()) / PI).abs()
-            })
-            .fold(0.0, f64::max);
+        let d2 = haar_gap(&Igso3::new(2.0).unwrap());
         assert!(d2 < 0.06, "ε²=2: gap {d2}");
     }
 

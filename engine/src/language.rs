@@ -208,9 +208,11 @@ pub struct EmbeddingTable {
     pub entries: Vec<TableEntry>,
 }
 
-/// A caller's own embedding must be at least this cosine-close to a table entry
-/// (the table's own entries are at most 0.970 apart, so this picks one label).
-pub const EMBEDDING_MIN_COSINE: f32 = 0.99;
+/// A caller's own embedding must be at least this cosine-close to a table entry.
+/// Table entries are up to 0.970 alike, so the midpoint of two of them is 0.9925
+/// from both; only a re-encoding of the same sentence (≥ 0.9999, even from an f16
+/// copy of the encoder) passes 0.999.
+pub const EMBEDDING_MIN_COSINE: f32 = 0.999;
 
 impl EmbeddingTable {
     pub fn load(path: &Path) -> Result<EmbeddingTable, crate::scene::SceneError> {
@@ -378,7 +380,7 @@ mod tests {
             t.ground_embedding(&v, &HEIGHT).unwrap().hook.as_deref(),
             Some("lower")
         );
-        // A blend of two entries is nearer neither than 0.99: out of distribution.
+        // A blend of two entries is not a sentence the model was trained on.
         let mix: Vec<f32> = v
             .iter()
             .zip(t.get("higher").unwrap())

@@ -1,7 +1,8 @@
 //! The one code path from requests to ranked goal poses (DESIGN §3, §9): the
 //! daemon, the in-process benchmarks and evaluation all call [`Pipeline::plan`].
 //!
-//! validate → observed cloud into the mug frame (the request's mug pose) →
+//! validate → observed cloud into the mug frame (the request's mug pose, or one
+//! estimated from the cloud, `estimate`) →
 //! instruction grounding → one batched reverse diffusion over all candidates
 //! of all queries → GDC correction and C_GDC per candidate (parallel) → rank →
 //! goal poses and ΔT in the world frame, with per-stage timings.
@@ -288,12 +289,12 @@ impl Pipeline {
             }
             Instruction::Embedding(v) => self.table.ground_embedding(v, &hooks)?,
         };
-        let Some(mug_pose) = q.mug_pose else {
-            return Err(PlanError::BadParameter(
-                "the mug's current pose is required (this build has no pose estimator; send the pose from the \
-                 grasp or a pose tracker)"
-                    .into(),
-            ));
+        // The mug's current pose: given, or estimated from the cloud (DESIGN §3).
+        let mug_pose = match q.mug_pose {
+            Some(p) => p,
+            None => crate::estimate::estimate_mug_pose(&q.cloud).map_err(|e| {
+                PlanError::BadParameter(format!("no mug pose given and none could be estimated: {e}"))
+            })?,
         };
         check_pose("mug_pose", &mug_pose)?;
         let inv = inverse(&mug_pose);

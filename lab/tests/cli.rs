@@ -43,7 +43,12 @@ fn assets_regenerate_byte_identical_to_the_committed_ones() {
 
     let committed = repo_assets();
     let names = files_under(&out);
-    assert_eq!(names, files_under(&committed), "file lists differ");
+    // `assets/weights/` holds trained files, not generated ones.
+    let generated: Vec<PathBuf> = files_under(&committed)
+        .into_iter()
+        .filter(|p| !p.starts_with("weights"))
+        .collect();
+    assert_eq!(names, generated, "file lists differ");
     assert_eq!(names.len(), 15 * 2 + 5 * 2 + 1);
     for n in &names {
         let a = std::fs::read(out.join(n)).unwrap();

@@ -118,8 +118,22 @@ fn each_user_error_gets_its_status() {
     let mut q = good.clone();
     q.known_mug = Some("mug_of_tea".into());
     assert_eq!(status(q), Status::UnknownMug);
+    // Without a pose the frame is estimated; a cloud with no handle cannot be.
     let mut q = good.clone();
     q.mug_pose = None;
+    assert!(
+        p.plan(&[q.clone()]).remove(0).is_ok(),
+        "pose estimated from the cloud"
+    );
+    q.cloud = (0..500)
+        .map(|i| {
+            Vec3::new(
+                (i as f32 * 0.37).cos() * 0.04,
+                (i as f32 * 0.37).sin() * 0.04,
+                i as f32 * 1e-4,
+            )
+        })
+        .collect();
     assert_eq!(status(q), Status::BadParameter);
     let mut q = good.clone();
     q.rack_pose = Pose {
