@@ -86,7 +86,7 @@ fn demo_is_validation(mug: &str, rack: &str, goal: &[Real; 7]) -> bool {
     {
         h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
     }
-    h % 10 == 0
+    h.is_multiple_of(10)
 }
 
 fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<Item>)> {
@@ -385,7 +385,7 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
             seconds: t0.elapsed().as_secs_f64(),
         });
         write_csv(&opts.out.join("loss.csv"), &logs)?;
-        if (epoch + 1) % opts.checkpoint_every == 0 || epoch + 1 == opts.epochs {
+        if (epoch + 1).is_multiple_of(opts.checkpoint_every) || epoch + 1 == opts.epochs {
             let mut c = cfg.clone();
             c.notes = serde_json::json!({ "epoch": epoch + 1 });
             model::save(&ckpt, &c, model.valid())?;
