@@ -359,6 +359,55 @@ mod tests {
     }
 
     #[test]
+    fn a_candidate_inside_the_post_is_moved_out() {
+        let (mug, rack) = fixture();
+        let model = MugModel::known(&mug);
+        // Threaded 2 mm from the post surface: the body is a few mm inside the post.
+        let s = 0.002 / rack.hooks[0].length();
+        let mut into = hang_pose(&mug, &rack, 0, HangSide::Left, s).unwrap();
+        // Keep it only a few millimetres deep, so the paper's σ ≈ 5.5 mm search can free it.
+        for _ in 0..40 {
+            if crate::scene::success::overlaps(&mug, &into, &rack, &Pose::IDENTITY, 0.004) {
+                into = compose(&pose(Rot::IDENTITY, rack.hooks[0].point_at(0.5).1 * 0.001), &into);
+            }
+        }
+        assert!(model.overlaps(&into, &rack, 0.0005), "starts in the post");
+        let out = correct_and_rank(&model, &[into], &rack, -Vec3::Z, &GdcParams::default(), 8).unwrap();
+        assert!(!out[0].overlap && out[0].iterations <= 100, "{:?}", out[0]);
+        assert!(!crate::scene::success::overlaps(
+            &mug,
+            &out[0].pose,
+            &rack,
+            &Pose::IDENTITY,
+            0.0005
+        ));
+    }
+
+    #[test]
+    fn hung_scores_above_floating_beside_or_under_the_rod() {
+        let (mug, rack) = fixture();
+        let model = MugModel::known(&mug);
+        let params = GdcParams::default();
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let (_, d) = rack.hooks[0].point_at(0.6);
+        let side = Vec3::Z.cross(d);
+        // Beside the hook (not under it) and lowered so the rod is above the handle.
+        let beside = compose(&pose(Rot::IDENTITY, side * 0.08), &hung);
+        let below = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, -0.07)), &hung);
+        let c = |p: &Pose| c_gdc(&model, p, &rack, -Vec3::Z, &params);
+        assert!(
+            c(&hung) > c(&beside),
+            "hung {} vs beside {}",
+            c(&hung),
+            c(&beside)
+        );
+        assert!(c(&hung) > c(&below), "hung {} vs below {}", c(&hung), c(&below));
+        let mut ranked = score_only(&model, &[below, beside, hung], &rack, -Vec3::Z, &params);
+        rank(&mut ranked);
+        assert_eq!(ranked[0].index, 2, "the hung candidate ranks first: {ranked:?}");
+    }
+
+    #[test]
     fn ranking_puts_free_then_high_coverage_first_and_is_thread_independent() {
         let (mug, rack) = fixture();
         let model = MugModel::known(&mug);

@@ -42,6 +42,32 @@ enum Command {
         #[arg(long)]
         unknown_mug: bool,
     },
+    /// One query: ranked candidates as a table, the scene as PNG (or OBJ).
+    Plan {
+        #[arg(long, default_value = "assets")]
+        assets: PathBuf,
+        #[arg(long, default_value = "assets/weights/lhgd")]
+        weights: PathBuf,
+        #[arg(long, default_value = "rack_height")]
+        rack: String,
+        #[arg(long, default_value = "mug_unseen_000")]
+        mug: String,
+        #[arg(long, default_value = "place the mug on the higher rack")]
+        instruction: String,
+        #[arg(long, default_value_t = 8)]
+        k: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Withhold the mug's pose; the pipeline estimates it from the cloud.
+        #[arg(long)]
+        estimate_pose: bool,
+        /// Collision checks on the dilated cloud instead of the mug's mesh.
+        #[arg(long)]
+        unknown_mug: bool,
+        /// `.png` or `.obj`.
+        #[arg(long, default_value = "plan.png")]
+        out: PathBuf,
+    },
     /// Generate the procedural mugs and racks (OBJ + JSON) from a seed.
     Assets {
         /// Output folder.
@@ -188,6 +214,29 @@ fn main() -> ExitCode {
             seed,
             out_png: &out,
             unknown_mug,
+        }),
+        Command::Plan {
+            assets,
+            weights,
+            rack,
+            mug,
+            instruction,
+            k,
+            seed,
+            estimate_pose,
+            unknown_mug,
+            out,
+        } => cmd::plan::run(&cmd::plan::Options {
+            assets: &assets,
+            weights: &weights,
+            rack: &rack,
+            mug: &mug,
+            instruction: &instruction,
+            k,
+            seed,
+            estimate_pose,
+            unknown_mug,
+            out: &out,
         }),
         Command::Assets {
             out,

@@ -140,3 +140,54 @@ fn a_missing_asset_folder_fails_with_the_fix() {
         "{err}"
     );
 }
+
+#[test]
+fn plan_prints_ranked_candidates_and_writes_the_scene() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("plan.png");
+    let run = lhgd()
+        .args([
+            "plan",
+            "--k",
+            "4",
+            "--rack",
+            "rack_curve",
+            "--instruction",
+            "place the mug on the curved rack",
+        ])
+        .arg("--assets")
+        .arg(repo_assets())
+        .arg("--weights")
+        .arg(repo_assets().join("weights/lhgd"))
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let out = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        out.contains("4 candidates") && out.lines().filter(|l| l.contains(" curved ")).count() >= 1,
+        "{out}"
+    );
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    let bad = lhgd()
+        .args([
+            "plan",
+            "--instruction",
+            "place the mug on the red rack",
+            "--assets",
+        ])
+        .arg(repo_assets())
+        .arg("--weights")
+        .arg(repo_assets().join("weights/lhgd"))
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("\"red\" is not a hook attribute") && err.contains("UngroundedInstruction"),
+        "{err}"
+    );
+}

@@ -3,4 +3,5 @@
 pub mod assets;
 pub mod dataset;
 pub mod demo;
+pub mod plan;
 pub mod show_scene;
