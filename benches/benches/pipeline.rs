@@ -13,17 +13,7 @@ use std::path::PathBuf;
 
 fn bench(c: &mut Criterion) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets");
-    let cfg = PipelineConfig {
-        assets: root.clone(),
-        weights: root.join("weights/lhgd"),
-        racks: vec![],
-        known_mugs: vec!["*".into()],
-        steps: None,
-        gdc: GdcParams::default(),
-        shell_radius: 0.003,
-        max_k: 64,
-        max_points: 16384,
-    };
+    let cfg = PipelineConfig::defaults(root.clone(), root.join("weights/lhgd"));
     let p = Pipeline::load(cfg, &Device::flex()).expect("shipped weights");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mug = p.assets.mug("mug_unseen_000").unwrap();

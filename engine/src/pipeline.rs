@@ -38,6 +38,24 @@ pub struct PipelineConfig {
     pub max_points: usize,
 }
 
+impl PipelineConfig {
+    /// All racks, all mugs known, steps as trained, default GDC, 3 mm shell,
+    /// the wire limits — what the CLI tools and benches use.
+    pub fn defaults(assets: PathBuf, weights: PathBuf) -> PipelineConfig {
+        PipelineConfig {
+            assets,
+            weights,
+            racks: vec![],
+            known_mugs: vec!["*".into()],
+            steps: None,
+            gdc: GdcParams::default(),
+            shell_radius: 0.003,
+            max_k: limits::MAX_K,
+            max_points: limits::MAX_POINTS,
+        }
+    }
+}
+
 /// How a query states its instruction.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Instruction {

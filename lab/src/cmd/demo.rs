@@ -8,7 +8,6 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use burn::prelude::Device;
-use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::geometry::{Rot, Vec3, pose, random_rotation};
 use lhgd_engine::language::sentence;
 use lhgd_engine::pipeline::{GoalQuery, Instruction, Pipeline, PipelineConfig};
@@ -35,15 +34,8 @@ pub struct Options<'a> {
 
 pub fn run(o: &Options<'_>) -> Result<String> {
     let cfg = PipelineConfig {
-        assets: o.assets.to_path_buf(),
-        weights: o.weights.to_path_buf(),
-        racks: vec![],
-        known_mugs: vec!["*".into()],
         steps: o.steps,
-        gdc: GdcParams::default(),
-        shell_radius: 0.003,
-        max_k: lhgd_shared::limits::MAX_K,
-        max_points: lhgd_shared::limits::MAX_POINTS,
+        ..PipelineConfig::defaults(o.assets.to_path_buf(), o.weights.to_path_buf())
     };
     let t = std::time::Instant::now();
     let p = Pipeline::load(cfg, &Device::flex()).context("loading the pipeline")?;

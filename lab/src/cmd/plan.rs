@@ -5,7 +5,6 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use burn::prelude::Device;
-use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::geometry::{Vec3, pose, random_rotation};
 use lhgd_engine::pipeline::{GoalQuery, Instruction, Pipeline, PipelineConfig};
 use lhgd_engine::scene::mesh::TriMesh;
@@ -32,17 +31,7 @@ pub struct Options<'a> {
 }
 
 pub fn run(o: &Options<'_>) -> Result<String> {
-    let cfg = PipelineConfig {
-        assets: o.assets.to_path_buf(),
-        weights: o.weights.to_path_buf(),
-        racks: vec![],
-        known_mugs: vec!["*".into()],
-        steps: None,
-        gdc: GdcParams::default(),
-        shell_radius: 0.003,
-        max_k: lhgd_shared::limits::MAX_K,
-        max_points: lhgd_shared::limits::MAX_POINTS,
-    };
+    let cfg = PipelineConfig::defaults(o.assets.to_path_buf(), o.weights.to_path_buf());
     let p = Pipeline::load(cfg, &Device::flex()).context("loading the pipeline")?;
     let mug = p.assets.mug(o.mug)?;
     let rack = p.assets.rack(o.rack)?;
