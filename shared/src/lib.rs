@@ -2,8 +2,10 @@
 //! status codes, the pose layout and service names. No maths, no burn: this is
 //! the one crate a foreign (e.g. Python) client has to mirror.
 //!
-//! The zero-copy request/response types for iceoryx2 land here with the
-//! daemon (issue #7); the codes and limits below are already their contract.
+//! [`wire`] holds the zero-copy request/response types exchanged over
+//! iceoryx2; the codes and limits below are their contract.
+
+pub mod wire;
 
 /// Version of the wire contract. A request with another version is rejected
 /// with [`Status::VersionMismatch`].

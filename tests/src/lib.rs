@@ -1,5 +1,8 @@
 //! Helpers shared by the cross-crate integration tests in `tests/tests/`.
 
+pub mod clients;
+pub mod harness;
+
 use std::path::PathBuf;
 
 /// The repository root (this crate lives in `tests/`).

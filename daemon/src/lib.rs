@@ -1,0 +1,244 @@
+//! `lhgd-daemon`: loads a configuration (weights, racks, GDC models) once and
+//! serves goal poses to controller processes over iceoryx2 shared memory.
+//!
+//! `config` parses and checks the TOML in stages; `convert` maps wire types
+//! to engine types; `server` owns the iceoryx2 loop. The binary is a thin
+//! `main` over [`run`], so test harnesses can run the same daemon with fault
+//! injection switched on (the shipped binary never does).
+
+pub mod config;
+pub mod convert;
+pub mod server;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, ValueEnum};
+use tracing::{error, info, warn};
+
+pub use server::{FaultInjection, Stats};
+
+/// sysexits(3) codes, so scripts can tell a bad config from a runtime failure.
+pub const EX_SOFTWARE: u8 = 70;
+pub const EX_UNAVAILABLE: u8 = 69;
+pub const EX_CONFIG: u8 = 78;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+#[derive(Debug, Clone, Parser)]
+#[command(name = "lhgd-daemon", version, about = "LHGD goal-pose daemon: serves ranked goal poses over iceoryx2")]
+pub struct Cli {
+    /// Configuration file (TOML).
+    #[arg(long, default_value = "configs/rack.toml")]
+    pub config: PathBuf,
+    /// Load and validate the configuration and its assets, print a summary, exit.
+    #[arg(long)]
+    pub check_config: bool,
+    /// Log lines as human text or one JSON object per line (stderr).
+    #[arg(long, value_enum, default_value = "text")]
+    pub log_format: LogFormat,
+}
+
+fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    let _ = match format {
+        LogFormat::Text => builder.try_init(),
+        LogFormat::Json => builder.json().flatten_event(true).try_init(),
+    };
+    // iceoryx2 logs through its own logger; keep its warnings, drop its chatter.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+}
+
+fn is_root() -> bool {
+    // The effective uid of this process, from procfs (no libc call needed).
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("Uid:"))
+                .and_then(|l| l.split_whitespace().nth(2).map(|u| u == "0"))
+        })
+        .unwrap_or(false)
+}
+
+/// Runs the daemon as the binary does; `faults` is for test harnesses only.
+pub fn run(cli: Cli, faults: FaultInjection) -> ExitCode {
+    init_logging(cli.log_format);
+    let start = Instant::now();
+    let checked = config::Config::read(&cli.config).and_then(|c| c.check(&cli.config));
+    let checked = match checked {
+        Ok(c) => c,
+        Err(e) => {
+            error!("{e}");
+            eprintln!("error: {e}");
+            return ExitCode::from(EX_CONFIG);
+        }
+    };
+    let c = &checked.config;
+    let assets = &checked.pipeline.assets;
+    let known = if c.known_mugs == ["*"] {
+        assets.mugs.len()
+    } else {
+        c.known_mugs.len()
+    };
+    if cli.check_config {
+        println!(
+            "config ok: {} racks ({}), {} known mugs, {} assets, weights {}, service `{}`, K={} (max {}), {} steps, {} threads, loaded in {:.0} ms",
+            c.racks.len(),
+            c.racks.join(", "),
+            known,
+            assets.mugs.len() + assets.racks.len(),
+            c.weights.display(),
+            c.service,
+            c.request.default_k,
+            c.request.max_k,
+            c.diffusion.steps,
+            if c.threads == 0 {
+                "all".to_string()
+            } else {
+                c.threads.to_string()
+            },
+            start.elapsed().as_secs_f64() * 1e3
+        );
+        return ExitCode::SUCCESS;
+    }
+    if is_root() {
+        warn!(
+            "running as root: every process of this user (root) can send requests; run the daemon as the controller's user"
+        );
+    }
+    if c.threads > 0
+        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global()
+    {
+        warn!("could not set {} worker threads: {e}", c.threads);
+    }
+    let service = c.service.clone();
+    let racks = c.racks.join(",");
+    let (k, steps, max_batch) = (c.request.default_k, c.diffusion.steps, c.batching.max_batch);
+    let mut daemon = server::Daemon::new(checked.pipeline, checked.config, faults);
+    let served = daemon.serve(|| {
+        info!(
+            service = %service,
+            racks = %racks,
+            known_mugs = known,
+            k,
+            steps,
+            max_batch,
+            load_ms = start.elapsed().as_millis() as u64,
+            pid = std::process::id(),
+            "ready"
+        );
+    });
+    match served {
+        Ok(s) => {
+            info!(
+                received = s.received,
+                answered = s.answered,
+                rejected = s.rejected,
+                busy = s.busy,
+                deadline_exceeded = s.deadline_exceeded,
+                internal = s.internal,
+                clients_gone = s.clients_gone,
+                batches = s.batches,
+                dead_nodes_cleaned = s.dead_nodes_cleaned,
+                "stopped: services removed"
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e @ server::ServeError::AlreadyServing { .. }) => {
+            error!("{e}");
+            ExitCode::from(EX_UNAVAILABLE)
+        }
+        Err(e) => {
+            error!("{e}");
+            ExitCode::from(EX_SOFTWARE)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::config::*;
+    use std::path::Path;
+
+    fn repo() -> &'static Path {
+        Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+    }
+
+    #[test]
+    fn shipped_configs_pass_every_stage() {
+        for name in ["rack.toml", "small.toml"] {
+            let p = repo().join("configs").join(name);
+            let c = Config::read(&p).unwrap();
+            let checked = c.check(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(!checked.config.racks.is_empty());
+        }
+    }
+
+    fn check_text(text: &str) -> Result<Checked, ConfigError> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.toml");
+        std::fs::write(
+            &p,
+            text.replace("ASSETS", &repo().join("assets").display().to_string()),
+        )
+        .unwrap();
+        Config::read(&p)?.check(&p)
+    }
+
+    #[test]
+    fn each_bad_config_names_its_key() {
+        let base = "assets = \"ASSETS\"\nracks = [\"rack_height\"]\n";
+        let cases = [
+            ("assets = \"ASSETS\"\nracks = []\n", "`racks`"),
+            (&format!("{base}[request]\nmax_k = 0\n"), "request.max_k"),
+            (
+                &format!("{base}[request]\ndefault_k = 100\n"),
+                "request.default_k",
+            ),
+            (&format!("{base}[gdc]\nt_c = 0\n"), "gdc.t_c"),
+            (
+                &format!("{base}[batching]\nmax_batch = 8\nqueue_bound = 2\n"),
+                "batching.queue_bound",
+            ),
+            (
+                &format!("{base}[iceoryx2]\nmax_clients = 10\nmax_nodes = 5\n"),
+                "iceoryx2.max_nodes",
+            ),
+            (&format!("{base}bogus = 1\n"), "unknown field `bogus`"),
+            (
+                "assets = \"ASSETS\"\nracks = [\"rack_red\"]\n",
+                "unknown rack `rack_red`",
+            ),
+            (
+                "assets = \"ASSETS\"\nracks = [\"rack_height\"]\nknown_mugs = [\"nope\"]\n",
+                "unknown mug `nope`",
+            ),
+            (
+                "assets = \"/nonexistent\"\nracks = [\"rack_height\"]\n",
+                "index.json",
+            ),
+            (
+                "assets = \"ASSETS\"\nweights = \"/nonexistent\"\nracks = [\"rack_height\"]\n",
+                "weights folder not found",
+            ),
+        ];
+        for (text, needle) in cases {
+            let err = check_text(text)
+                .err()
+                .unwrap_or_else(|| panic!("accepted:\n{text}"))
+                .to_string();
+            assert!(err.contains(needle), "expected `{needle}` in: {err}");
+        }
+    }
+}

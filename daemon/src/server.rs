@@ -1,0 +1,513 @@
+//! The serving loop: iceoryx2 services, the WaitSet, batching, answers,
+//! shutdown (DESIGN §10).
+//!
+//! One thread owns every iceoryx2 port (ipc ports are not `Send`); the
+//! pipeline parallelises inside a batch with rayon. The loop sleeps in a
+//! WaitSet on two attachments — the clients' wake-up event and a 1 s
+//! housekeeping tick — so an idle daemon uses no CPU, and SIGINT/SIGTERM end
+//! the wait (iceoryx2's signal handling), after which queued requests are
+//! still answered.
+//!
+//! Invariants a change must keep:
+//! - every received request gets exactly one response (answer or status),
+//!   unless its client is gone;
+//! - the queue never exceeds `batching.queue_bound`: beyond it, `Busy`;
+//! - a panic inside a batch answers that batch `Internal` and the loop goes on.
+
+use std::collections::{HashMap, VecDeque};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use lhgd_engine::pipeline::{GoalQuery, Pipeline};
+use lhgd_shared::Status;
+use lhgd_shared::wire::{GoalResponse, Point, RequestHeader, ServiceNames, WireError};
+use tracing::{debug, info, warn};
+
+use crate::config::Config;
+use crate::convert::{self, Defaults};
+
+type Svc = ipc::Service;
+type Active = ActiveRequest<Svc, [Point], RequestHeader, GoalResponse, ()>;
+
+/// How often the loop wakes with no requests, to reclaim dead clients.
+const HOUSEKEEPING: Duration = Duration::from_secs(1);
+/// At most one log line per status and this interval (with a count of the rest).
+const REJECT_LOG_INTERVAL: Duration = Duration::from_secs(1);
+
+/// Test hooks; the shipped binary leaves them off.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FaultInjection {
+    /// Panic inside any batch holding a request with this seed.
+    pub panic_on_seed: Option<u64>,
+}
+
+/// Why serving could not start or had to stop.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("iceoryx2: {what}: {detail}")]
+    Iceoryx { what: &'static str, detail: String },
+    #[error(
+        "another lhgd-daemon already serves `{service}` (pid {pids}); stop it, or set another `service` in the config"
+    )]
+    AlreadyServing { service: String, pids: String },
+}
+
+fn iox<E: core::fmt::Debug>(what: &'static str) -> impl Fn(E) -> ServeError {
+    move |e| ServeError::Iceoryx {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Counters reported at shutdown (and used by tests through the log).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Stats {
+    pub received: u64,
+    pub answered: u64,
+    pub rejected: u64,
+    pub busy: u64,
+    pub deadline_exceeded: u64,
+    pub internal: u64,
+    pub clients_gone: u64,
+    pub batches: u64,
+    pub dead_nodes_cleaned: u64,
+}
+
+/// A request waiting for its batch.
+struct Pending {
+    active: Active,
+    query: GoalQuery,
+    request_id: u64,
+    listener: u128,
+    deadline_unix_ns: Option<u64>,
+    received: Instant,
+}
+
+/// Rate-limits rejection logs: a flood of bad requests costs one line per second per status.
+#[derive(Default)]
+struct RejectLog {
+    last: HashMap<Status, (Instant, u64)>,
+}
+
+impl RejectLog {
+    fn log(&mut self, request_id: u64, status: Status, message: &str) {
+        let now = Instant::now();
+        let entry = self.last.entry(status).or_insert((now - REJECT_LOG_INTERVAL * 2, 0));
+        if now.duration_since(entry.0) >= REJECT_LOG_INTERVAL {
+            let suppressed = entry.1;
+            warn!(request_id, status = ?status, suppressed, "rejected: {message}");
+            *entry = (now, 0);
+        } else {
+            entry.1 += 1;
+        }
+    }
+}
+
+/// The ports the loop uses besides the WaitSet's listener.
+struct Ports {
+    node: Node<Svc>,
+    server: Server<Svc, [Point], RequestHeader, GoalResponse, ()>,
+    wake_clients: Notifier<Svc>,
+}
+
+/// The daemon: pipeline, configuration, queue, statistics.
+pub struct Daemon {
+    pipeline: Pipeline,
+    config: Config,
+    defaults: Defaults,
+    hooks: HashMap<String, Vec<String>>,
+    faults: FaultInjection,
+    queue: VecDeque<Pending>,
+    rejects: RejectLog,
+    pub stats: Stats,
+}
+
+fn now_unix_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+fn service_name(s: &str) -> Result<ServiceName, ServeError> {
+    ServiceName::new(s).map_err(iox("service name"))
+}
+
+impl Daemon {
+    pub fn new(pipeline: Pipeline, config: Config, faults: FaultInjection) -> Daemon {
+        let hooks = pipeline
+            .racks()
+            .iter()
+            .filter_map(|id| pipeline.assets.rack(id).ok())
+            .map(|r| {
+                (
+                    r.meta.id.clone(),
+                    r.hooks.iter().map(|h| h.label.clone()).collect(),
+                )
+            })
+            .collect();
+        let defaults = Defaults {
+            k: config.request.default_k,
+            steps: config.diffusion.steps,
+        };
+        Daemon {
+            pipeline,
+            config,
+            defaults,
+            hooks,
+            faults,
+            queue: VecDeque::new(),
+            rejects: RejectLog::default(),
+            stats: Stats::default(),
+        }
+    }
+
+    /// Creates the services (after cleaning a crashed daemon's leftovers).
+    fn open(&self) -> Result<(Ports, Listener<Svc>), ServeError> {
+        let c = &self.config;
+        let names = ServiceNames::new(&c.service);
+        let node = NodeBuilder::new()
+            .name(&NodeName::new("lhgd-daemon").map_err(iox("node name"))?)
+            .create::<Svc>()
+            .map_err(iox("creating the node"))?;
+        // A daemon killed with SIGKILL leaves its node and services behind;
+        // removing dead nodes removes services nobody else holds.
+        let cleaned = node.try_cleanup_dead_nodes();
+        if cleaned.cleanups > 0 {
+            info!(
+                nodes = cleaned.cleanups,
+                "removed stale iceoryx2 resources of dead processes"
+            );
+        }
+        let i = &c.iceoryx2;
+        // Clients, a second daemon trying to start, and tools that list services.
+        let max_nodes = i.max_nodes;
+        let requests = node
+            .service_builder(&service_name(&names.requests)?)
+            .request_response::<[Point], GoalResponse>()
+            .request_user_header::<RequestHeader>()
+            .max_clients(i.max_clients)
+            .max_servers(1)
+            .max_nodes(max_nodes)
+            .max_active_requests_per_client(i.max_active_requests_per_client)
+            .max_loaned_requests(1)
+            .max_response_buffer_size(i.max_active_requests_per_client)
+            .enable_fire_and_forget_requests(false)
+            .create();
+        let requests = match requests {
+            Ok(s) => s,
+            Err(e) => {
+                let pids = self.serving_pids(&node);
+                if !pids.is_empty() {
+                    return Err(ServeError::AlreadyServing {
+                        service: c.service.clone(),
+                        pids,
+                    });
+                }
+                return Err(iox("creating the request service")(e));
+            }
+        };
+        let server = requests
+            .server_builder()
+            .create()
+            .map_err(iox("creating the server port"))?;
+        let wake_daemon = node
+            .service_builder(&service_name(&names.wake_daemon)?)
+            .event()
+            .max_notifiers(i.max_clients)
+            .max_listeners(1)
+            .max_nodes(max_nodes)
+            .create()
+            .map_err(iox("creating the wake-up event service"))?;
+        let listener = wake_daemon
+            .listener_builder()
+            .create()
+            .map_err(iox("creating the listener"))?;
+        let wake_clients = node
+            .service_builder(&service_name(&names.wake_clients)?)
+            .event()
+            .max_notifiers(1)
+            .max_listeners(i.max_clients)
+            .max_nodes(max_nodes)
+            .create()
+            .map_err(iox("creating the client event service"))?
+            .notifier_builder()
+            .create()
+            .map_err(iox("creating the notifier"))?;
+        Ok((
+            Ports {
+                node,
+                server,
+                wake_clients,
+            },
+            listener,
+        ))
+    }
+
+    /// Process ids of live daemons (other than this one).
+    fn serving_pids(&self, node: &Node<Svc>) -> String {
+        let me = std::process::id();
+        let mut pids = Vec::new();
+        let _ = Node::<Svc>::list(node.config(), |state| {
+            if let NodeState::Alive(view) = state
+                && let Some(details) = view.details()
+                && details.name().as_str() == "lhgd-daemon"
+                && let Ok(pid) = view.id().pid::<Svc>()
+            {
+                let pid = pid.value() as u32;
+                if pid != me {
+                    pids.push(pid.to_string());
+                }
+            }
+            CallbackProgression::Continue
+        });
+        pids.join(", ")
+    }
+
+    /// Serves until SIGINT or SIGTERM; `ready` is called once the services exist.
+    pub fn serve(&mut self, ready: impl FnOnce()) -> Result<Stats, ServeError> {
+        let (ports, listener) = self.open()?;
+        let waitset = WaitSetBuilder::new()
+            .create::<Svc>()
+            .map_err(iox("creating the WaitSet"))?;
+        let wake = waitset
+            .attach_notification(&listener)
+            .map_err(iox("attaching the listener"))?;
+        let tick = waitset
+            .attach_interval(HOUSEKEEPING)
+            .map_err(iox("attaching the housekeeping tick"))?;
+        ready();
+        let max_wait = Duration::from_micros(self.config.batching.max_wait_us);
+        loop {
+            let mut housekeeping = false;
+            let run = waitset
+                .wait_and_process_once(|id| {
+                    if id.has_event_from(&tick) {
+                        housekeeping = true;
+                    } else if id.has_event_from(&wake) {
+                        // Wake-ups carry no data: drain them, the requests are in the server.
+                        let _ = listener.try_wait(|_| {});
+                    }
+                    CallbackProgression::Continue
+                })
+                .map_err(iox("waiting"))?;
+            if matches!(
+                run,
+                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+            ) {
+                break;
+            }
+            self.intake(&ports)?;
+            // Batching: a short wait lets concurrent clients join the batch.
+            if !self.queue.is_empty() && self.queue.len() < self.config.batching.max_batch && !max_wait.is_zero() {
+                let _ = listener.timed_wait(|_| {}, max_wait);
+                self.intake(&ports)?;
+            }
+            while !self.queue.is_empty() {
+                self.run_batch(&ports);
+                self.intake(&ports)?;
+            }
+            if housekeeping {
+                let cleaned = ports.node.try_cleanup_dead_nodes();
+                if cleaned.cleanups > 0 {
+                    self.stats.dead_nodes_cleaned += cleaned.cleanups;
+                    info!(nodes = cleaned.cleanups, "reclaimed resources of dead clients");
+                }
+            }
+        }
+        self.shutdown(&ports)?;
+        drop(wake);
+        drop(tick);
+        Ok(self.stats)
+    }
+
+    /// Signal received: finish what is queued, refuse what arrives, leave.
+    fn shutdown(&mut self, ports: &Ports) -> Result<(), ServeError> {
+        info!(queued = self.queue.len(), "termination requested: finishing queued requests");
+        while !self.queue.is_empty() {
+            self.run_batch(ports);
+        }
+        while let Some(active) = ports.server.receive().map_err(iox("receiving"))? {
+            let h = *active.user_header();
+            self.stats.received += 1;
+            self.send(
+                ports,
+                active,
+                h.listener(),
+                convert::error_response(h.request_id, Status::ShuttingDown, "the daemon is shutting down"),
+            );
+        }
+        Ok(())
+    }
+
+    /// Moves every received request into the queue, or answers it now when
+    /// it is malformed or the queue is full.
+    fn intake(&mut self, ports: &Ports) -> Result<(), ServeError> {
+        while let Some(active) = ports.server.receive().map_err(iox("receiving"))? {
+            self.stats.received += 1;
+            let received = Instant::now();
+            let h = *active.user_header();
+            let listener = h.listener();
+            let decoded = h
+                .decode(active.payload(), self.config.request.max_points)
+                .and_then(|d| convert::to_query(&d, self.defaults).map(|q| (q, d.deadline_unix_ns)));
+            let (query, deadline_unix_ns) = match decoded {
+                Ok(q) => q,
+                Err(WireError { status, message }) => {
+                    self.stats.rejected += 1;
+                    self.rejects.log(h.request_id, status, &message);
+                    self.send(
+                        ports,
+                        active,
+                        listener,
+                        convert::error_response(h.request_id, status, &message),
+                    );
+                    continue;
+                }
+            };
+            if self.queue.len() >= self.config.batching.queue_bound {
+                self.stats.busy += 1;
+                self.rejects.log(h.request_id, Status::Busy, "queue full");
+                let msg = format!("{} requests queued (batching.queue_bound)", self.queue.len());
+                self.send(
+                    ports,
+                    active,
+                    listener,
+                    convert::error_response(h.request_id, Status::Busy, &msg),
+                );
+                continue;
+            }
+            self.queue.push_back(Pending {
+                active,
+                query,
+                request_id: h.request_id,
+                listener,
+                deadline_unix_ns,
+                received,
+            });
+        }
+        Ok(())
+    }
+
+    /// Plans up to `max_batch` queued requests in one pipeline call and answers each.
+    fn run_batch(&mut self, ports: &Ports) {
+        let n = self.queue.len().min(self.config.batching.max_batch);
+        let mut batch: Vec<Pending> = Vec::with_capacity(n);
+        let now_ns = now_unix_ns();
+        let taken: Vec<Pending> = self.queue.drain(..n).collect();
+        for p in taken {
+            if !p.active.is_connected() {
+                // The client left (killed, or timed out and dropped its request).
+                self.stats.clients_gone += 1;
+                debug!(request_id = p.request_id, "client gone before its batch; skipped");
+                continue;
+            }
+            if p.deadline_unix_ns.is_some_and(|d| d <= now_ns) {
+                self.stats.deadline_exceeded += 1;
+                let r = convert::error_response(
+                    p.request_id,
+                    Status::DeadlineExceeded,
+                    "deadline passed while queued",
+                );
+                self.send(ports, p.active, p.listener, r);
+                continue;
+            }
+            batch.push(p);
+        }
+        if batch.is_empty() {
+            return;
+        }
+        self.stats.batches += 1;
+        let started = Instant::now();
+        let queries: Vec<GoalQuery> = batch.iter().map(|p| p.query.clone()).collect();
+        let pipeline = &self.pipeline;
+        let faults = self.faults;
+        let results = catch_unwind(AssertUnwindSafe(|| {
+            if let Some(seed) = faults.panic_on_seed
+                && queries.iter().any(|q| q.seed == seed)
+            {
+                panic!("injected fault: a request with seed {seed} is in this batch");
+            }
+            pipeline.plan(&queries)
+        }));
+        let size = batch.len() as u32;
+        let results = match results {
+            Ok(r) => r,
+            Err(_) => {
+                self.stats.internal += size as u64;
+                warn!(
+                    batch = size,
+                    "a panic aborted this batch; answering Internal and serving on"
+                );
+                for p in batch {
+                    let r = convert::error_response(
+                        p.request_id,
+                        Status::Internal,
+                        "internal error in the daemon (logged); the daemon serves on, retry",
+                    );
+                    self.send(ports, p.active, p.listener, r);
+                }
+                return;
+            }
+        };
+        let done_ns = now_unix_ns();
+        for (p, result) in batch.into_iter().zip(results) {
+            let mut r = match &result {
+                Ok(a) => {
+                    let hooks = self.hooks.get(&p.query.rack).map_or(&[][..], Vec::as_slice);
+                    convert::answer_response(p.request_id, a, hooks)
+                }
+                Err(e) => {
+                    self.rejects.log(p.request_id, e.status(), &e.to_string());
+                    convert::plan_error_response(p.request_id, e)
+                }
+            };
+            if p.deadline_unix_ns.is_some_and(|d| d <= done_ns) {
+                self.stats.deadline_exceeded += 1;
+                r = convert::error_response(p.request_id, Status::DeadlineExceeded, "deadline passed while planning");
+            } else if result.is_ok() {
+                self.stats.answered += 1;
+            } else {
+                self.stats.rejected += 1;
+            }
+            let us = |d: Duration| d.as_micros().min(u32::MAX as u128) as u32;
+            r.timings.queue_us = us(started.duration_since(p.received));
+            r.timings.total_us = us(p.received.elapsed());
+            r.timings.batch_size = size;
+            self.send(ports, p.active, p.listener, r);
+        }
+    }
+
+    /// Sends one response and wakes its client; a vanished client is counted, not an error.
+    fn send(&mut self, ports: &Ports, active: Active, listener: u128, response: GoalResponse) {
+        let request_id = response.request_id;
+        let sent = active
+            .loan_uninit()
+            .map_err(|e| format!("{e:?}"))
+            .and_then(|l| l.write_payload(response).send().map_err(|e| format!("{e:?}")));
+        if let Err(e) = sent {
+            self.stats.clients_gone += 1;
+            debug!(request_id, "client gone before its answer: {e}");
+            return;
+        }
+        drop(active);
+        if listener == 0 {
+            let _ = ports.wake_clients.notify();
+        } else {
+            ports.wake_clients.for_each_listener(|m, details| {
+                if details.listener_id.value() == listener {
+                    let _ = m.notify();
+                    CallbackProgression::Stop
+                } else {
+                    CallbackProgression::Continue
+                }
+            });
+        }
+    }
+}

@@ -1,0 +1,150 @@
+//! A client process for the integration tests: sends a bounded number of
+//! requests and prints one JSON summary line on stdout.
+//!
+//! Modes: `valid` (every answer must be valid), `mixed` (every `--bad-every`th
+//! request is malformed on the wire and must be rejected with its status),
+//! `send-and-hang` (sends one request, then sleeps until killed: a client
+//! that dies mid-request).
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use clap::{Parser, ValueEnum};
+use lhgd_client::{Client, ClientConfig, ClientError, GoalAnswer, GoalQuery, Status};
+use lhgd_tests::clients::{Malformation, check_answer, mug_query};
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Mode {
+    Valid,
+    Mixed,
+    SendAndHang,
+}
+
+#[derive(Parser)]
+struct Args {
+    #[arg(long)]
+    service: String,
+    #[arg(long, value_enum, default_value = "valid")]
+    mode: Mode,
+    #[arg(long, default_value_t = 10)]
+    requests: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value_t = 512)]
+    points: usize,
+    #[arg(long, default_value_t = 4)]
+    k: usize,
+    #[arg(long, default_value_t = 3)]
+    bad_every: usize,
+    #[arg(long, default_value_t = 20_000)]
+    timeout_ms: u64,
+    /// Retry `Busy` answers (after a short pause) instead of counting them.
+    #[arg(long)]
+    retry_busy: bool,
+}
+
+fn main() {
+    let a = Args::parse();
+    let config = ClientConfig {
+        service: a.service.clone(),
+        timeout: Duration::from_millis(a.timeout_ms),
+        max_points: a.points.max(2048),
+    };
+    let client = match Client::connect(&config) {
+        Ok(c) => c,
+        Err(e) => {
+            println!("{}", serde_json::json!({"connect_error": e.to_string()}));
+            std::process::exit(2);
+        }
+    };
+    let mut ok = 0usize;
+    let mut invalid: Vec<String> = Vec::new();
+    let mut statuses: BTreeMap<String, usize> = BTreeMap::new();
+    let mut wrong_status = 0usize;
+    let mut rtts: Vec<u64> = Vec::new();
+    for i in 0..a.requests {
+        let q: GoalQuery = mug_query(a.seed * 1000 + i as u64, a.points, a.k);
+        if a.mode == Mode::SendAndHang {
+            let _inflight = client.submit(&q).expect("send");
+            std::thread::sleep(Duration::from_secs(3600));
+        }
+        let bad = (a.mode == Mode::Mixed && i % a.bad_every == a.bad_every - 1)
+            .then(|| Malformation::ALL[(i / a.bad_every) % Malformation::ALL.len()]);
+        let answer: Result<GoalAnswer, ClientError> = loop {
+            let r = match bad {
+                Some(m) => {
+                    let (h, cloud) = m.apply(&q, i as u64);
+                    client.send_header(h, &cloud).map(|resp| Outcome::Raw(resp, m))
+                }
+                None => client.plan(&q).map(Outcome::Answer),
+            };
+            match r {
+                Err(ClientError::Busy { .. }) if a.retry_busy => {
+                    std::thread::sleep(Duration::from_millis(5));
+                    continue;
+                }
+                Err(e) => break Err(e),
+                Ok(Outcome::Answer(ans)) => break Ok(ans),
+                Ok(Outcome::Raw(resp, m)) => {
+                    let got = resp.status();
+                    *statuses.entry(format!("{got:?}")).or_default() += 1;
+                    if got != Some(m.expected()) {
+                        wrong_status += 1;
+                        invalid.push(format!("{m:?}: expected {:?}, got {got:?} ({})", m.expected(), resp.message()));
+                    }
+                    break Err(ClientError::Rejected {
+                        request_id: resp.request_id,
+                        status: got.unwrap_or(Status::Internal),
+                        message: String::new(),
+                    });
+                }
+            }
+        };
+        if bad.is_some() {
+            continue;
+        }
+        match answer {
+            Ok(ans) => match check_answer(&ans, &q) {
+                Ok(()) => {
+                    ok += 1;
+                    rtts.push(ans.round_trip_us);
+                }
+                Err(why) => invalid.push(why),
+            },
+            Err(e) => {
+                *statuses.entry(status_key(&e)).or_default() += 1;
+                invalid.push(e.to_string());
+            }
+        }
+    }
+    rtts.sort_unstable();
+    let pct = |p: f64| rtts.get(((rtts.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(0);
+    println!(
+        "{}",
+        serde_json::json!({
+            "sent": a.requests,
+            "ok": ok,
+            "invalid": invalid.len(),
+            "invalid_examples": invalid.iter().take(5).collect::<Vec<_>>(),
+            "wrong_status": wrong_status,
+            "statuses": statuses,
+            "rtt_p50_us": pct(0.5),
+            "rtt_max_us": rtts.last().copied().unwrap_or(0),
+        })
+    );
+}
+
+enum Outcome {
+    Answer(GoalAnswer),
+    Raw(lhgd_shared::wire::GoalResponse, Malformation),
+}
+
+fn status_key(e: &ClientError) -> String {
+    match e {
+        ClientError::Rejected { status, .. } => format!("{status:?}"),
+        ClientError::Busy { .. } => "Busy".into(),
+        ClientError::Timeout { .. } => "Timeout".into(),
+        ClientError::DaemonGone { .. } => "DaemonGone".into(),
+        other => format!("{other:?}").chars().take(40).collect(),
+    }
+}

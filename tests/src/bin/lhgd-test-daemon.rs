@@ -1,0 +1,26 @@
+//! The daemon exactly as shipped (`lhgd_daemon::run`), plus one test-only
+//! flag to inject a panic into batches. Lives here, not in the daemon crate,
+//! so the shipped binary has no fault-injection switch at all.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+#[derive(Parser)]
+struct TestCli {
+    #[command(flatten)]
+    daemon: lhgd_daemon::Cli,
+    /// Panic inside any batch holding a request with this seed.
+    #[arg(long)]
+    inject_panic_seed: Option<u64>,
+}
+
+fn main() -> ExitCode {
+    let cli = TestCli::parse();
+    lhgd_daemon::run(
+        cli.daemon,
+        lhgd_daemon::FaultInjection {
+            panic_on_seed: cli.inject_panic_seed,
+        },
+    )
+}

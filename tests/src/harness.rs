@@ -1,0 +1,210 @@
+//! Real-process harness: start a daemon on a private service, wait for its
+//! `ready` line, signal it, collect its log; run client processes.
+//!
+//! Each daemon gets a unique service name, so tests run in parallel without
+//! meeting each other's iceoryx2 services.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crate::repo_root;
+
+/// A unique service name for one test.
+pub fn unique_service(tag: &str) -> String {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "lhgd-test/{tag}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// Writes `configs/small.toml` with absolute paths, `service`, and `extra`
+/// appended (later keys of a TOML table must not repeat: `extra` holds whole tables).
+pub fn small_config(dir: &Path, service: &str, overrides: &[(&str, &str)]) -> PathBuf {
+    let root = repo_root();
+    let mut text = std::fs::read_to_string(root.join("configs/small.toml")).expect("configs/small.toml");
+    text = text
+        .replace("\"../assets\"", &format!("{:?}", root.join("assets").display().to_string()))
+        .replace(
+            "\"../assets/weights/lhgd\"",
+            &format!("{:?}", root.join("assets/weights/lhgd").display().to_string()),
+        );
+    for (from, to) in overrides {
+        assert!(text.contains(from), "small.toml has no `{from}`");
+        text = text.replace(from, to);
+    }
+    let text = format!("service = {service:?}\n{text}");
+    let p = dir.join(format!("{}.toml", service.replace('/', "_")));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// A running daemon process and its collected stderr.
+pub struct DaemonProcess {
+    pub child: Child,
+    pub service: String,
+    log: Arc<Mutex<Vec<String>>>,
+}
+
+impl DaemonProcess {
+    /// Starts `exe --config config extra…` and waits (≤ `timeout`) for `ready`.
+    pub fn start(exe: &Path, config: &Path, service: &str, extra: &[&str], timeout: Duration) -> DaemonProcess {
+        let mut child = Command::new(exe)
+            .arg("--config")
+            .arg(config)
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawning {}: {e}", exe.display()));
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let (tx, rx) = mpsc::channel();
+        let stderr = child.stderr.take().unwrap();
+        let sink = log.clone();
+        // Keep reading: a daemon blocked on a full stderr pipe would look hung.
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if line.contains(" ready") || line.contains("\"ready\"") {
+                    let _ = tx.send(());
+                }
+                sink.lock().unwrap().push(line);
+            }
+        });
+        let d = DaemonProcess {
+            child,
+            service: service.to_string(),
+            log,
+        };
+        Self::wait_ready(d, rx, Instant::now(), timeout)
+    }
+
+    fn wait_ready(mut d: DaemonProcess, rx: mpsc::Receiver<()>, start: Instant, timeout: Duration) -> DaemonProcess {
+        loop {
+            if rx.recv_timeout(Duration::from_millis(100)).is_ok() {
+                return d;
+            }
+            if let Ok(Some(status)) = d.child.try_wait() {
+                panic!("daemon exited with {status} before ready:\n{}", d.log_text());
+            }
+            if start.elapsed() > timeout {
+                let _ = d.child.kill();
+                panic!("daemon not ready after {timeout:?}:\n{}", d.log_text());
+            }
+        }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    pub fn log_text(&self) -> String {
+        self.log.lock().unwrap().join("\n")
+    }
+
+    /// Sends a signal by name (`TERM`, `INT`, `KILL`) with kill(1).
+    pub fn signal(&self, name: &str) {
+        let ok = Command::new("kill")
+            .arg(format!("-{name}"))
+            .arg(self.pid().to_string())
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        assert!(ok, "kill -{name} {} failed", self.pid());
+    }
+
+    /// Waits ≤ `timeout` for the exit; kills and panics on a hang.
+    pub fn wait_exit(&mut self, timeout: Duration) -> ExitStatus {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                // Let the reader thread take the last lines.
+                std::thread::sleep(Duration::from_millis(50));
+                return s;
+            }
+            if start.elapsed() > timeout {
+                let _ = self.child.kill();
+                panic!("daemon did not exit within {timeout:?}:\n{}", self.log_text());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Resident memory of the daemon, KiB (from /proc).
+    pub fn rss_kib(&self) -> u64 {
+        rss_kib(self.pid())
+    }
+}
+
+impl Drop for DaemonProcess {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Resident memory of a process, KiB; 0 if it is gone.
+pub fn rss_kib(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        })
+        .unwrap_or(0)
+}
+
+/// iceoryx2 files whose names mention `service`'s hash are hard to predict;
+/// this lists every shm/iceoryx2 entry that contains `needle` in its name.
+pub fn iceoryx2_files_containing(needle: &str) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            for e in entries.flatten() {
+                let p = e.path();
+                if p.to_string_lossy().contains(needle) {
+                    found.push(p);
+                }
+            }
+        }
+    }
+    found
+}
+
+/// Runs a client process to completion (≤ `timeout`): (status, stdout, stderr).
+pub fn run_client(exe: &Path, args: &[String], timeout: Duration) -> (ExitStatus, String, String) {
+    let child = Command::new(exe)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawning {}: {e}", exe.display()));
+    let pid = child.id();
+    let (tx, rx) = mpsc::channel();
+    // wait_with_output drains both pipes, so a chatty client cannot block.
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(timeout) {
+        Ok(out) => {
+            let out = out.unwrap();
+            (
+                out.status,
+                String::from_utf8_lossy(&out.stdout).into_owned(),
+                String::from_utf8_lossy(&out.stderr).into_owned(),
+            )
+        }
+        Err(_) => {
+            let _ = Command::new("kill").arg("-KILL").arg(pid.to_string()).status();
+            panic!("client {args:?} hung for {timeout:?}");
+        }
+    }
+}
