@@ -113,6 +113,7 @@ pub struct Client {
     wake_daemon: Notifier<Svc>,
     listener: Listener<Svc>,
     listener_id: u128,
+    daemon_node: String,
     node: Node<Svc>,
 }
 
@@ -186,6 +187,9 @@ impl Client {
     /// Opens the daemon's services; fails with [`ClientError::DaemonNotRunning`]
     /// when no daemon serves `config.service`.
     pub fn connect(config: &ClientConfig) -> Result<Client, ClientError> {
+        // iceoryx2's own notices (e.g. "no config file") are noise to a
+        // controller; IOX2_LOG_LEVEL still overrides.
+        set_log_level_from_env_or(LogLevel::Error);
         let names = ServiceNames::new(&config.service);
         let name = |s: &str| ServiceName::new(s).map_err(transport("service name"));
         let node = NodeBuilder::new()
@@ -260,6 +264,7 @@ impl Client {
             wake_daemon,
             listener,
             listener_id,
+            daemon_node: names.daemon_node.clone(),
             node,
         })
     }
@@ -405,7 +410,7 @@ impl Client {
         let _ = Node::<Svc>::list(self.node.config(), |state| {
             if let NodeState::Alive(view) = state
                 && let Some(d) = iceoryx2::node::NodeView::details(&view)
-                && d.name().as_str() == "lhgd-daemon"
+                && d.name().as_str() == self.daemon_node
             {
                 alive = true;
                 return CallbackProgression::Stop;

@@ -47,16 +47,19 @@ pub struct Cli {
 fn init_logging(format: LogFormat) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    use std::io::IsTerminal;
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_target(false);
     let _ = match format {
         LogFormat::Text => builder.try_init(),
         LogFormat::Json => builder.json().flatten_event(true).try_init(),
     };
-    // iceoryx2 logs through its own logger; keep its warnings, drop its chatter.
-    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    // iceoryx2 logs through its own logger; keep its errors, drop its chatter
+    // (IOX2_LOG_LEVEL overrides).
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
 }
 
 fn is_root() -> bool {
@@ -75,7 +78,15 @@ fn is_root() -> bool {
 pub fn run(cli: Cli, faults: FaultInjection) -> ExitCode {
     init_logging(cli.log_format);
     let start = Instant::now();
-    let checked = config::Config::read(&cli.config).and_then(|c| c.check(&cli.config));
+    let read = config::Config::read(&cli.config);
+    // The worker pool must exist before anything (loading included) uses rayon.
+    if let Ok(c) = &read
+        && c.threads > 0
+        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global()
+    {
+        warn!("could not set {} worker threads: {e}", c.threads);
+    }
+    let checked = read.and_then(|c| c.check(&cli.config));
     let checked = match checked {
         Ok(c) => c,
         Err(e) => {
@@ -116,11 +127,6 @@ pub fn run(cli: Cli, faults: FaultInjection) -> ExitCode {
         warn!(
             "running as root: every process of this user (root) can send requests; run the daemon as the controller's user"
         );
-    }
-    if c.threads > 0
-        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global()
-    {
-        warn!("could not set {} worker threads: {e}", c.threads);
     }
     let service = c.service.clone();
     let racks = c.racks.join(",");

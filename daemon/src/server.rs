@@ -173,7 +173,7 @@ impl Daemon {
         let c = &self.config;
         let names = ServiceNames::new(&c.service);
         let node = NodeBuilder::new()
-            .name(&NodeName::new("lhgd-daemon").map_err(iox("node name"))?)
+            .name(&NodeName::new(&names.daemon_node).map_err(iox("node name"))?)
             .create::<Svc>()
             .map_err(iox("creating the node"))?;
         // A daemon killed with SIGKILL leaves its node and services behind;
@@ -185,9 +185,17 @@ impl Daemon {
                 "removed stale iceoryx2 resources of dead processes"
             );
         }
+        let live = self.serving_pids(&node);
+        if !live.is_empty() {
+            return Err(ServeError::AlreadyServing {
+                service: c.service.clone(),
+                pids: live,
+            });
+        }
         let i = &c.iceoryx2;
-        // Clients, a second daemon trying to start, and tools that list services.
         let max_nodes = i.max_nodes;
+        // open_or_create: after a crash, clients still attached keep the old
+        // services alive; this daemon takes them over (same layout and limits).
         let requests = node
             .service_builder(&service_name(&names.requests)?)
             .request_response::<[Point], GoalResponse>()
@@ -199,31 +207,25 @@ impl Daemon {
             .max_loaned_requests(1)
             .max_response_buffer_size(i.max_active_requests_per_client)
             .enable_fire_and_forget_requests(false)
-            .create();
-        let requests = match requests {
-            Ok(s) => s,
-            Err(e) => {
-                let pids = self.serving_pids(&node);
-                if !pids.is_empty() {
-                    return Err(ServeError::AlreadyServing {
-                        service: c.service.clone(),
-                        pids,
-                    });
-                }
-                return Err(iox("creating the request service")(e));
-            }
-        };
-        let server = requests
-            .server_builder()
-            .create()
-            .map_err(iox("creating the server port"))?;
+            .open_or_create()
+            .map_err(|e| ServeError::Iceoryx {
+                what: "creating the request service",
+                detail: format!(
+                    "{e:?} (a service of this name with other limits is still held by live clients: stop them, or change `service`)"
+                ),
+            })?;
+        // max_servers = 1: a daemon racing this one to start loses here.
+        let server = requests.server_builder().create().map_err(|e| ServeError::AlreadyServing {
+            service: format!("{} ({e:?})", c.service),
+            pids: self.serving_pids(&node),
+        })?;
         let wake_daemon = node
             .service_builder(&service_name(&names.wake_daemon)?)
             .event()
             .max_notifiers(i.max_clients)
             .max_listeners(1)
             .max_nodes(max_nodes)
-            .create()
+            .open_or_create()
             .map_err(iox("creating the wake-up event service"))?;
         let listener = wake_daemon
             .listener_builder()
@@ -235,7 +237,7 @@ impl Daemon {
             .max_notifiers(1)
             .max_listeners(i.max_clients)
             .max_nodes(max_nodes)
-            .create()
+            .open_or_create()
             .map_err(iox("creating the client event service"))?
             .notifier_builder()
             .create()
@@ -252,12 +254,13 @@ impl Daemon {
 
     /// Process ids of live daemons (other than this one).
     fn serving_pids(&self, node: &Node<Svc>) -> String {
+        let names = ServiceNames::new(&self.config.service);
         let me = std::process::id();
         let mut pids = Vec::new();
         let _ = Node::<Svc>::list(node.config(), |state| {
             if let NodeState::Alive(view) = state
                 && let Some(details) = view.details()
-                && details.name().as_str() == "lhgd-daemon"
+                && details.name().as_str() == names.daemon_node
                 && let Ok(pid) = view.id().pid::<Svc>()
             {
                 let pid = pid.value() as u32;

@@ -534,6 +534,9 @@ pub struct ServiceNames {
     pub wake_daemon: String,
     /// Event: the daemon notifies a client's listener after answering.
     pub wake_clients: String,
+    /// iceoryx2 node name of the daemon serving it: how a starting daemon
+    /// finds a live rival and a waiting client notices a dead daemon.
+    pub daemon_node: String,
 }
 
 impl ServiceNames {
@@ -542,6 +545,7 @@ impl ServiceNames {
             requests: service.to_string(),
             wake_daemon: format!("{service}/wake_daemon"),
             wake_clients: format!("{service}/wake_clients"),
+            daemon_node: format!("lhgd-daemon:{service}"),
         }
     }
 }
