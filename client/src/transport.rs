@@ -59,9 +59,13 @@ pub enum ClientError {
         "no lhgd-daemon serves `{service}`: start it with `lhgd-daemon --config configs/rack.toml` (or check the service name)"
     )]
     DaemonNotRunning { service: String },
-    #[error("the daemon serving `{service}` accepts no more clients ({detail}); raise `iceoryx2.max_clients` in its config")]
+    #[error(
+        "the daemon serving `{service}` accepts no more clients ({detail}); raise `iceoryx2.max_clients` in its config"
+    )]
     TooManyClients { service: String, detail: String },
-    #[error("the daemon serving `{service}` speaks another wire layout ({detail}); rebuild this client against it")]
+    #[error(
+        "the daemon serving `{service}` speaks another wire layout ({detail}); rebuild this client against it"
+    )]
     Incompatible { service: String, detail: String },
     #[error("no answer to request {request_id} within {after:?}")]
     Timeout { request_id: u64, after: Duration },
@@ -102,8 +106,13 @@ fn transport<E: core::fmt::Debug>(what: &'static str) -> impl Fn(E) -> ClientErr
     }
 }
 
-/// Distinct request ids across every client of this process.
-static NEXT_ID: AtomicU64 = AtomicU64::new(1);
+/// Request ids: the process id in the high half, a counter in the low half,
+/// so ids differ across every live client process.
+static NEXT_ID: AtomicU64 = AtomicU64::new(0);
+
+fn next_request_id() -> u64 {
+    ((std::process::id() as u64) << 32) | (NEXT_ID.fetch_add(1, Ordering::Relaxed) & 0xffff_ffff)
+}
 
 /// A connection to the daemon. Not `Send`: create one per thread.
 pub struct Client {
@@ -299,7 +308,9 @@ impl Client {
         if n_points > max {
             return Err(RequestError {
                 status: Status::TooLarge,
-                message: format!("{n_points} points, this client sends at most {max} (ClientConfig::max_points)"),
+                message: format!(
+                    "{n_points} points, this client sends at most {max} (ClientConfig::max_points)"
+                ),
             }
             .into());
         }
@@ -327,7 +338,11 @@ impl Client {
     /// checks, and returns the daemon's raw response. For conformance and
     /// fault tests that must reach the daemon with what a foreign client
     /// could send; controllers use [`Client::plan`].
-    pub fn send_header(&self, mut header: RequestHeader, cloud: &[Point]) -> Result<GoalResponse, ClientError> {
+    pub fn send_header(
+        &self,
+        mut header: RequestHeader,
+        cloud: &[Point],
+    ) -> Result<GoalResponse, ClientError> {
         header.set_listener(self.listener_id);
         let request = self.loan_raw(cloud.len())?.write_from_slice(cloud);
         let inflight = self.send(request, header)?;
@@ -335,9 +350,11 @@ impl Client {
     }
 
     fn checked_header(&self, query: &GoalQuery, cloud: &[Point]) -> Result<RequestHeader, ClientError> {
-        let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
+        let id = next_request_id();
         let mut header = query.header(id)?;
-        header.decode(cloud, self.config.max_points).map_err(RequestError::from)?;
+        header
+            .decode(cloud, self.config.max_points)
+            .map_err(RequestError::from)?;
         header.set_listener(self.listener_id);
         header.deadline_unix_ns = now_unix_ns().saturating_add(self.config.timeout.as_nanos() as u64);
         Ok(header)
@@ -358,7 +375,9 @@ impl Client {
                 service: self.config.service.clone(),
             });
         }
-        self.wake_daemon.notify().map_err(transport("waking the daemon"))?;
+        self.wake_daemon
+            .notify()
+            .map_err(transport("waking the daemon"))?;
         Ok(InFlight {
             pending,
             request_id: header.request_id,
@@ -376,8 +395,12 @@ impl Client {
         // How often a sleeping client checks that the daemon still lives.
         const LIVENESS: Duration = Duration::from_millis(100);
         loop {
-            if let Some(r) = pending.receive().map_err(transport("receiving"))? {
-                return Ok(*r.payload());
+            while let Some(r) = pending.receive().map_err(transport("receiving"))? {
+                // An answer meant for a dead client whose connection slot this
+                // client inherited can arrive here; the id tells them apart.
+                if r.payload().request_id == request_id {
+                    return Ok(*r.payload());
+                }
             }
             if !pending.is_connected() {
                 return Err(ClientError::DaemonGone {

@@ -132,7 +132,9 @@ mod tests {
 
     #[test]
     fn answers_keep_rank_order_and_name_the_hook() {
-        let p = |x: f32| lhgd_engine::geometry::pose(lhgd_engine::geometry::Rot::IDENTITY, Vec3::new(x, 0.0, 0.0));
+        let p = |x: f32| {
+            lhgd_engine::geometry::pose(lhgd_engine::geometry::Rot::IDENTITY, Vec3::new(x, 0.0, 0.0))
+        };
         let a = GoalAnswer {
             candidates: (0..3)
                 .map(|i| Candidate {

@@ -31,7 +31,11 @@ pub enum LogFormat {
 }
 
 #[derive(Debug, Clone, Parser)]
-#[command(name = "lhgd-daemon", version, about = "LHGD goal-pose daemon: serves ranked goal poses over iceoryx2")]
+#[command(
+    name = "lhgd-daemon",
+    version,
+    about = "LHGD goal-pose daemon: serves ranked goal poses over iceoryx2"
+)]
 pub struct Cli {
     /// Configuration file (TOML).
     #[arg(long, default_value = "configs/rack.toml")]
@@ -82,7 +86,9 @@ pub fn run(cli: Cli, faults: FaultInjection) -> ExitCode {
     // The worker pool must exist before anything (loading included) uses rayon.
     if let Ok(c) = &read
         && c.threads > 0
-        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global()
+        && let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(c.threads)
+            .build_global()
     {
         warn!("could not set {} worker threads: {e}", c.threads);
     }

@@ -99,7 +99,10 @@ struct RejectLog {
 impl RejectLog {
     fn log(&mut self, request_id: u64, status: Status, message: &str) {
         let now = Instant::now();
-        let entry = self.last.entry(status).or_insert((now - REJECT_LOG_INTERVAL * 2, 0));
+        let entry = self
+            .last
+            .entry(status)
+            .or_insert((now - REJECT_LOG_INTERVAL * 2, 0));
         if now.duration_since(entry.0) >= REJECT_LOG_INTERVAL {
             let suppressed = entry.1;
             warn!(request_id, status = ?status, suppressed, "rejected: {message}");
@@ -215,10 +218,13 @@ impl Daemon {
                 ),
             })?;
         // max_servers = 1: a daemon racing this one to start loses here.
-        let server = requests.server_builder().create().map_err(|e| ServeError::AlreadyServing {
-            service: format!("{} ({e:?})", c.service),
-            pids: self.serving_pids(&node),
-        })?;
+        let server = requests
+            .server_builder()
+            .create()
+            .map_err(|e| ServeError::AlreadyServing {
+                service: format!("{} ({e:?})", c.service),
+                pids: self.serving_pids(&node),
+            })?;
         let wake_daemon = node
             .service_builder(&service_name(&names.wake_daemon)?)
             .event()
@@ -308,7 +314,10 @@ impl Daemon {
             }
             self.intake(&ports)?;
             // Batching: a short wait lets concurrent clients join the batch.
-            if !self.queue.is_empty() && self.queue.len() < self.config.batching.max_batch && !max_wait.is_zero() {
+            if !self.queue.is_empty()
+                && self.queue.len() < self.config.batching.max_batch
+                && !max_wait.is_zero()
+            {
                 let _ = listener.timed_wait(|_| {}, max_wait);
                 self.intake(&ports)?;
             }
@@ -332,7 +341,10 @@ impl Daemon {
 
     /// Signal received: finish what is queued, refuse what arrives, leave.
     fn shutdown(&mut self, ports: &Ports) -> Result<(), ServeError> {
-        info!(queued = self.queue.len(), "termination requested: finishing queued requests");
+        info!(
+            queued = self.queue.len(),
+            "termination requested: finishing queued requests"
+        );
         while !self.queue.is_empty() {
             self.run_batch(ports);
         }
@@ -473,7 +485,11 @@ impl Daemon {
             };
             if p.deadline_unix_ns.is_some_and(|d| d <= done_ns) {
                 self.stats.deadline_exceeded += 1;
-                r = convert::error_response(p.request_id, Status::DeadlineExceeded, "deadline passed while planning");
+                r = convert::error_response(
+                    p.request_id,
+                    Status::DeadlineExceeded,
+                    "deadline passed while planning",
+                );
             } else if result.is_ok() {
                 self.stats.answered += 1;
             } else {
@@ -490,6 +506,11 @@ impl Daemon {
     /// Sends one response and wakes its client; a vanished client is counted, not an error.
     fn send(&mut self, ports: &Ports, active: Active, listener: u128, response: GoalResponse) {
         let request_id = response.request_id;
+        if !active.is_connected() {
+            self.stats.clients_gone += 1;
+            debug!(request_id, "client gone before its answer");
+            return;
+        }
         let sent = active
             .loan_uninit()
             .map_err(|e| format!("{e:?}"))

@@ -221,7 +221,11 @@ impl GoalResponse {
     }
 
     pub fn hook_label(&self) -> &str {
-        let n = self.hook_label.iter().position(|&b| b == 0).unwrap_or(HOOK_LABEL_BYTES);
+        let n = self
+            .hook_label
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(HOOK_LABEL_BYTES);
         str_field(&self.hook_label, n)
     }
 
@@ -312,7 +316,10 @@ fn id_field<'a>(what: &str, bytes: &'a [u8], len: usize) -> Result<&'a str, Wire
             if s.chars().all(|c| c.is_ascii_graphic()) {
                 Ok(s)
             } else {
-                wire_err(Status::BadParameter, format!("{what} id `{}` has non-printable bytes", s.escape_debug()))
+                wire_err(
+                    Status::BadParameter,
+                    format!("{what} id `{}` has non-printable bytes", s.escape_debug()),
+                )
             }
         })
 }
@@ -347,7 +354,11 @@ impl RequestHeader {
         if s.len() > limits::MAX_INSTRUCTION_BYTES {
             return wire_err(
                 Status::TooLarge,
-                format!("instruction is {} bytes, at most {}", s.len(), limits::MAX_INSTRUCTION_BYTES),
+                format!(
+                    "instruction is {} bytes, at most {}",
+                    s.len(),
+                    limits::MAX_INSTRUCTION_BYTES
+                ),
             );
         }
         self.instruction = [0; limits::MAX_INSTRUCTION_BYTES];
@@ -405,7 +416,12 @@ impl RequestHeader {
         }
     }
 
-    fn set_id(what: &str, id: &str, dst: &mut [u8; limits::MAX_ID_BYTES], len: &mut u8) -> Result<(), WireError> {
+    fn set_id(
+        what: &str,
+        id: &str,
+        dst: &mut [u8; limits::MAX_ID_BYTES],
+        len: &mut u8,
+    ) -> Result<(), WireError> {
         if id.is_empty() || id.len() > limits::MAX_ID_BYTES {
             return wire_err(
                 Status::TooLarge,
@@ -421,7 +437,11 @@ impl RequestHeader {
     /// Checks every wire-level field against the contract's hard limits and
     /// borrows the decoded request. `max_points` lets a daemon impose a lower
     /// limit than [`limits::MAX_POINTS`].
-    pub fn decode<'a>(&'a self, cloud: &'a [Point], max_points: usize) -> Result<DecodedRequest<'a>, WireError> {
+    pub fn decode<'a>(
+        &'a self,
+        cloud: &'a [Point],
+        max_points: usize,
+    ) -> Result<DecodedRequest<'a>, WireError> {
         if self.version != WIRE_VERSION {
             return wire_err(
                 Status::VersionMismatch,
@@ -494,7 +514,10 @@ impl RequestHeader {
         let k = match self.k as usize {
             0 => None,
             k if k > limits::MAX_K => {
-                return wire_err(Status::BadParameter, format!("k = {k}, at most {}", limits::MAX_K));
+                return wire_err(
+                    Status::BadParameter,
+                    format!("k = {k}, at most {}", limits::MAX_K),
+                );
             }
             k => Some(k),
         };
@@ -621,7 +644,10 @@ mod tests {
         let (h, c) = good();
         let d = h.decode(&c, limits::MAX_POINTS).unwrap();
         assert_eq!(d.rack, "rack_height");
-        assert_eq!(d.instruction, WireInstruction::Text("place the mug on the higher rack"));
+        assert_eq!(
+            d.instruction,
+            WireInstruction::Text("place the mug on the higher rack")
+        );
         assert_eq!(d.k, Some(8));
         assert_eq!(d.steps, None);
         assert_eq!(d.mug_pose, Some([0.2, 0.1, 0.0, 0.0, 0.0, 0.0, 1.0]));
@@ -689,8 +715,14 @@ mod tests {
     fn setters_refuse_what_does_not_fit() {
         let mut h = RequestHeader::default();
         assert_eq!(h.set_rack(&"r".repeat(33)).unwrap_err().status, Status::TooLarge);
-        assert_eq!(h.set_instruction(&"x".repeat(257)).unwrap_err().status, Status::TooLarge);
-        assert_eq!(h.set_embedding(&[0.0; 385]).unwrap_err().status, Status::BadEmbedding);
+        assert_eq!(
+            h.set_instruction(&"x".repeat(257)).unwrap_err().status,
+            Status::TooLarge
+        );
+        assert_eq!(
+            h.set_embedding(&[0.0; 385]).unwrap_err().status,
+            Status::BadEmbedding
+        );
     }
 
     #[test]

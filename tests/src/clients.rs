@@ -36,7 +36,7 @@ pub fn mug_query(seed: u64, points: usize, k: usize) -> GoalQuery {
         .into_iter()
         .map(|p| mug_pose.transform_point(p).to_array())
         .collect();
-    let instruction = if seed % 3 == 0 {
+    let instruction = if seed.is_multiple_of(3) {
         "place the mug on the lower rack"
     } else {
         "place the mug on the higher rack"
@@ -75,7 +75,8 @@ pub fn check_answer(a: &GoalAnswer, q: &GoalQuery) -> Result<(), String> {
         }
     }
     for w in a.candidates.windows(2) {
-        let ordered = (!w[0].overlap && w[1].overlap) || (w[0].overlap == w[1].overlap && w[0].c_gdc >= w[1].c_gdc);
+        let ordered =
+            (!w[0].overlap && w[1].overlap) || (w[0].overlap == w[1].overlap && w[0].c_gdc >= w[1].c_gdc);
         if !ordered {
             return Err(format!("not ranked: {:?} before {:?}", w[0], w[1]));
         }

@@ -30,7 +30,10 @@ pub fn small_config(dir: &Path, service: &str, overrides: &[(&str, &str)]) -> Pa
     let root = repo_root();
     let mut text = std::fs::read_to_string(root.join("configs/small.toml")).expect("configs/small.toml");
     text = text
-        .replace("\"../assets\"", &format!("{:?}", root.join("assets").display().to_string()))
+        .replace(
+            "\"../assets\"",
+            &format!("{:?}", root.join("assets").display().to_string()),
+        )
         .replace(
             "\"../assets/weights/lhgd\"",
             &format!("{:?}", root.join("assets/weights/lhgd").display().to_string()),
@@ -54,7 +57,13 @@ pub struct DaemonProcess {
 
 impl DaemonProcess {
     /// Starts `exe --config config extra…` and waits (≤ `timeout`) for `ready`.
-    pub fn start(exe: &Path, config: &Path, service: &str, extra: &[&str], timeout: Duration) -> DaemonProcess {
+    pub fn start(
+        exe: &Path,
+        config: &Path,
+        service: &str,
+        extra: &[&str],
+        timeout: Duration,
+    ) -> DaemonProcess {
         let mut child = Command::new(exe)
             .arg("--config")
             .arg(config)
@@ -70,10 +79,11 @@ impl DaemonProcess {
         // Keep reading: a daemon blocked on a full stderr pipe would look hung.
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if line.contains(" ready") || line.contains("\"ready\"") {
+                let ready = line.contains(" ready") || line.contains("\"ready\"");
+                sink.lock().unwrap().push(line);
+                if ready {
                     let _ = tx.send(());
                 }
-                sink.lock().unwrap().push(line);
             }
         });
         let d = DaemonProcess {
@@ -84,7 +94,12 @@ impl DaemonProcess {
         Self::wait_ready(d, rx, Instant::now(), timeout)
     }
 
-    fn wait_ready(mut d: DaemonProcess, rx: mpsc::Receiver<()>, start: Instant, timeout: Duration) -> DaemonProcess {
+    fn wait_ready(
+        mut d: DaemonProcess,
+        rx: mpsc::Receiver<()>,
+        start: Instant,
+        timeout: Duration,
+    ) -> DaemonProcess {
         loop {
             if rx.recv_timeout(Duration::from_millis(100)).is_ok() {
                 return d;

@@ -61,7 +61,11 @@ fn stop(mut d: DaemonProcess) -> String {
     let log = d.log_text();
     assert!(status.success(), "exit {status} after SIGTERM:\n{log}");
     assert!(log.contains("stopped: services removed"), "{log}");
-    assert!(!services_exist(&d.service), "services of {} left behind", d.service);
+    assert!(
+        !services_exist(&d.service),
+        "services of {} left behind",
+        d.service
+    );
     log
 }
 
@@ -134,7 +138,9 @@ fn a_ninth_client_is_refused_when_eight_are_configured() {
 #[test]
 fn without_a_daemon_the_client_says_how_to_start_one() {
     let service = unique_service("absent");
-    let e = connect(&service, Duration::from_secs(1)).err().expect("no daemon");
+    let e = connect(&service, Duration::from_secs(1))
+        .err()
+        .expect("no daemon");
     assert!(matches!(e, ClientError::DaemonNotRunning { .. }), "{e:?}");
     assert!(e.to_string().contains("lhgd-daemon --config"), "{e}");
 }
@@ -174,7 +180,11 @@ fn a_second_daemon_on_the_same_service_refuses_to_start() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(lhgd_daemon::EX_UNAVAILABLE as i32), "{err}");
+    assert_eq!(
+        out.status.code(),
+        Some(lhgd_daemon::EX_UNAVAILABLE as i32),
+        "{err}"
+    );
     assert!(err.contains("already serves"), "{err}");
     assert!(err.contains(&d.pid().to_string()), "{err}");
     stop(d);
@@ -185,7 +195,9 @@ fn after_sigkill_a_restarted_daemon_serves_again_and_clients_see_it_gone() {
     let (dir, mut d) = start("crash", &[], &[]);
     let service = d.service.clone();
     let mut client = connect(&service, Duration::from_secs(30)).unwrap();
-    client.plan(&mug_query(1, 512, 4)).expect("served before the crash");
+    client
+        .plan(&mug_query(1, 512, 4))
+        .expect("served before the crash");
     d.child.kill().unwrap(); // SIGKILL: no cleanup at all
     d.child.wait().unwrap();
     let t = Instant::now();
@@ -193,12 +205,18 @@ fn after_sigkill_a_restarted_daemon_serves_again_and_clients_see_it_gone() {
         Err(ClientError::DaemonGone { .. }) => {}
         other => panic!("expected DaemonGone, got {other:?}"),
     }
-    assert!(t.elapsed() < Duration::from_secs(5), "took {:?} to notice", t.elapsed());
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "took {:?} to notice",
+        t.elapsed()
+    );
     let config = dir.path().join(format!("{}.toml", service.replace('/', "_")));
     let restarted = DaemonProcess::start(Path::new(DAEMON), &config, &service, &[], READY);
     assert!(restarted.log_text().contains("ready"));
     client.reconnect().expect("reconnects to the restarted daemon");
-    let a = client.plan(&mug_query(3, 512, 4)).expect("served after the restart");
+    let a = client
+        .plan(&mug_query(3, 512, 4))
+        .expect("served after the restart");
     assert_eq!(a.candidates.len(), 4);
     drop(client);
     stop(restarted);
@@ -212,7 +230,9 @@ fn a_panic_inside_a_batch_answers_internal_and_the_next_batch_is_served() {
         Err(ClientError::Rejected { status, .. }) => assert_eq!(status, lhgd_client::Status::Internal),
         other => panic!("expected Internal, got {other:?}"),
     }
-    let a = client.plan(&mug_query(667, 512, 4)).expect("the next batch is served");
+    let a = client
+        .plan(&mug_query(667, 512, 4))
+        .expect("the next batch is served");
     assert_eq!(a.candidates.len(), 4);
     drop(client);
     let log = stop(d);

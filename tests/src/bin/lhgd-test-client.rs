@@ -74,7 +74,9 @@ fn main() {
             let r = match bad {
                 Some(m) => {
                     let (h, cloud) = m.apply(&q, i as u64);
-                    client.send_header(h, &cloud).map(|resp| Outcome::Raw(resp, m))
+                    client
+                        .send_header(h, &cloud)
+                        .map(|resp| Outcome::Raw(Box::new(resp), m))
                 }
                 None => client.plan(&q).map(Outcome::Answer),
             };
@@ -90,7 +92,11 @@ fn main() {
                     *statuses.entry(format!("{got:?}")).or_default() += 1;
                     if got != Some(m.expected()) {
                         wrong_status += 1;
-                        invalid.push(format!("{m:?}: expected {:?}, got {got:?} ({})", m.expected(), resp.message()));
+                        invalid.push(format!(
+                            "{m:?}: expected {:?}, got {got:?} ({})",
+                            m.expected(),
+                            resp.message()
+                        ));
                     }
                     break Err(ClientError::Rejected {
                         request_id: resp.request_id,
@@ -118,7 +124,11 @@ fn main() {
         }
     }
     rtts.sort_unstable();
-    let pct = |p: f64| rtts.get(((rtts.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(0);
+    let pct = |p: f64| {
+        rtts.get(((rtts.len() as f64 - 1.0) * p).round() as usize)
+            .copied()
+            .unwrap_or(0)
+    };
     println!(
         "{}",
         serde_json::json!({
@@ -136,7 +146,7 @@ fn main() {
 
 enum Outcome {
     Answer(GoalAnswer),
-    Raw(lhgd_shared::wire::GoalResponse, Malformation),
+    Raw(Box<lhgd_shared::wire::GoalResponse>, Malformation),
 }
 
 fn status_key(e: &ClientError) -> String {
