@@ -1,5 +1,7 @@
 //! Shared fixtures of the benchmarks (criterion benches in `benches/`).
 
+pub mod uds;
+
 use std::path::PathBuf;
 
 use lhgd_engine::scene::AssetLibrary;

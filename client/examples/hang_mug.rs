@@ -200,9 +200,9 @@ fn main() {
             Ok(a) => {
                 let t = a.timings;
                 println!(
-                    "cycle {cycle}: {} candidates, hook {:?}, round trip {:.1} ms (queue {} µs, encode {} µs, diffusion {} µs, GDC {} µs, batch of {})",
+                    "cycle {cycle}: {} candidates, hook {}, round trip {:.1} ms (queue {} µs, encode {} µs, diffusion {} µs, GDC {} µs, batch of {})",
                     a.candidates.len(),
-                    a.hook.as_ref().map(|h| h.1.as_str()).unwrap_or("any"),
+                    a.hook.as_ref().map_or("any", |h| h.1.as_str()),
                     a.round_trip_us as f64 / 1e3,
                     t.queue_us,
                     t.encode_us,

@@ -17,7 +17,7 @@ use std::time::Instant;
 use clap::{Parser, ValueEnum};
 use tracing::{error, info, warn};
 
-pub use server::{FaultInjection, Stats};
+pub use server::{TestHooks, Stats};
 
 /// sysexits(3) codes, so scripts can tell a bad config from a runtime failure.
 pub const EX_SOFTWARE: u8 = 70;
@@ -78,8 +78,8 @@ fn is_root() -> bool {
         .unwrap_or(false)
 }
 
-/// Runs the daemon as the binary does; `faults` is for test harnesses only.
-pub fn run(cli: Cli, faults: FaultInjection) -> ExitCode {
+/// Runs the daemon as the binary does; `hooks` are for test and bench harnesses only.
+pub fn run(cli: Cli, hooks: TestHooks) -> ExitCode {
     init_logging(cli.log_format);
     let start = Instant::now();
     let read = config::Config::read(&cli.config);
@@ -137,7 +137,7 @@ pub fn run(cli: Cli, faults: FaultInjection) -> ExitCode {
     let service = c.service.clone();
     let racks = c.racks.join(",");
     let (k, steps, max_batch) = (c.request.default_k, c.diffusion.steps, c.batching.max_batch);
-    let mut daemon = server::Daemon::new(checked.pipeline, checked.config, faults);
+    let mut daemon = server::Daemon::new(checked.pipeline, checked.config, hooks);
     let served = daemon.serve(|| {
         info!(
             service = %service,

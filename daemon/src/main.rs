@@ -5,5 +5,5 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
-    lhgd_daemon::run(lhgd_daemon::Cli::parse(), lhgd_daemon::FaultInjection::default())
+    lhgd_daemon::run(lhgd_daemon::Cli::parse(), lhgd_daemon::TestHooks::default())
 }

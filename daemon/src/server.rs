@@ -41,11 +41,16 @@ const HOUSEKEEPING: Duration = Duration::from_secs(1);
 /// At most one log line per status and this interval (with a count of the rest).
 const REJECT_LOG_INTERVAL: Duration = Duration::from_secs(1);
 
-/// Test hooks; the shipped binary leaves them off.
+/// Hooks for test and benchmark harnesses; the shipped binary leaves them off
+/// (it has no flag to set them).
 #[derive(Debug, Clone, Copy, Default)]
-pub struct FaultInjection {
+pub struct TestHooks {
     /// Panic inside any batch holding a request with this seed.
     pub panic_on_seed: Option<u64>,
+    /// IPC-only benchmark mode: answer every decoded request with a fixed
+    /// answer of K identity candidates instead of planning, to isolate the
+    /// transport's cost. Never used in a served daemon.
+    pub ipc_only: bool,
 }
 
 /// Why serving could not start or had to stop.
@@ -126,7 +131,7 @@ pub struct Daemon {
     config: Config,
     defaults: Defaults,
     hooks: HashMap<String, Vec<String>>,
-    faults: FaultInjection,
+    hooks_for_tests: TestHooks,
     queue: VecDeque<Pending>,
     rejects: RejectLog,
     pub stats: Stats,
@@ -143,7 +148,7 @@ fn service_name(s: &str) -> Result<ServiceName, ServeError> {
 }
 
 impl Daemon {
-    pub fn new(pipeline: Pipeline, config: Config, faults: FaultInjection) -> Daemon {
+    pub fn new(pipeline: Pipeline, config: Config, hooks_for_tests: TestHooks) -> Daemon {
         let hooks = pipeline
             .racks()
             .iter()
@@ -164,7 +169,7 @@ impl Daemon {
             config,
             defaults,
             hooks,
-            faults,
+            hooks_for_tests,
             queue: VecDeque::new(),
             rejects: RejectLog::default(),
             stats: Stats::default(),
@@ -440,9 +445,21 @@ impl Daemon {
         }
         self.stats.batches += 1;
         let started = Instant::now();
+        let size = batch.len() as u32;
         let queries: Vec<GoalQuery> = batch.iter().map(|p| p.query.clone()).collect();
         let pipeline = &self.pipeline;
-        let faults = self.faults;
+        let faults = self.hooks_for_tests;
+        if self.hooks_for_tests.ipc_only {
+            for p in batch {
+                let mut r = convert::error_response(p.request_id, Status::Ok, "");
+                r.count = p.query.k.min(r.candidates.len()) as u16;
+                r.timings.batch_size = size;
+                r.timings.total_us = p.received.elapsed().as_micros() as u32;
+                self.stats.answered += 1;
+                self.send(ports, p.active, p.listener, r);
+            }
+            return;
+        }
         let results = catch_unwind(AssertUnwindSafe(|| {
             if let Some(seed) = faults.panic_on_seed
                 && queries.iter().any(|q| q.seed == seed)
@@ -451,7 +468,6 @@ impl Daemon {
             }
             pipeline.plan(&queries)
         }));
-        let size = batch.len() as u32;
         let results = match results {
             Ok(r) => r,
             Err(_) => {

@@ -24,24 +24,30 @@ pub fn unique_service(tag: &str) -> String {
     )
 }
 
-/// Writes `configs/small.toml` with absolute paths, `service`, and `extra`
-/// appended (later keys of a TOML table must not repeat: `extra` holds whole tables).
+/// Writes `configs/small.toml` with absolute paths, the given `service` and
+/// text replacements `(from, to)` applied.
 pub fn small_config(dir: &Path, service: &str, overrides: &[(&str, &str)]) -> PathBuf {
+    write_config("small.toml", dir, service, overrides)
+}
+
+/// Writes a copy of `configs/<base>` into `dir` with absolute paths, the
+/// given `service` and text replacements `(from, to)` applied.
+pub fn write_config(base: &str, dir: &Path, service: &str, overrides: &[(&str, &str)]) -> PathBuf {
     let root = repo_root();
-    let mut text = std::fs::read_to_string(root.join("configs/small.toml")).expect("configs/small.toml");
+    let mut text = std::fs::read_to_string(root.join("configs").join(base))
+        .unwrap_or_else(|e| panic!("configs/{base}: {e}"));
     text = text
-        .replace(
-            "\"../assets\"",
-            &format!("{:?}", root.join("assets").display().to_string()),
-        )
-        .replace(
-            "\"../assets/weights/lhgd\"",
-            &format!("{:?}", root.join("assets/weights/lhgd").display().to_string()),
-        );
+        .replace("\"../assets/weights/lhgd\"", &format!("{:?}", root.join("assets/weights/lhgd").display().to_string()))
+        .replace("\"../assets\"", &format!("{:?}", root.join("assets").display().to_string()));
     for (from, to) in overrides {
-        assert!(text.contains(from), "small.toml has no `{from}`");
+        assert!(text.contains(from), "configs/{base} has no `{from}`");
         text = text.replace(from, to);
     }
+    let text: String = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("service ="))
+        .map(|l| format!("{l}\n"))
+        .collect();
     let text = format!("service = {service:?}\n{text}");
     let p = dir.join(format!("{}.toml", service.replace('/', "_")));
     std::fs::write(&p, text).unwrap();

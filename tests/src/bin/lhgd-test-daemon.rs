@@ -19,8 +19,9 @@ fn main() -> ExitCode {
     let cli = TestCli::parse();
     lhgd_daemon::run(
         cli.daemon,
-        lhgd_daemon::FaultInjection {
+        lhgd_daemon::TestHooks {
             panic_on_seed: cli.inject_panic_seed,
+            ipc_only: false,
         },
     )
 }

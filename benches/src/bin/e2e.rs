@@ -1,0 +1,371 @@
+//! End-to-end latency and throughput of goal-pose queries through real
+//! processes: the in-process floor, the iceoryx2 daemon (batching on and
+//! off), the IPC-only mode (fixed answers: transport cost alone) and the
+//! Unix-socket + bincode 2 baseline, all in one run on one machine.
+//!
+//! `cargo run --release -p lhgd-benches --bin e2e -- [--requests 20] [--quick] [--out DIR]`
+//!
+//! Writes `e2e.json` and `e2e.png` into `--out` (default `benches/`) and
+//! prints a markdown table. Every loop is bounded; the run stops by itself.
+
+use std::os::unix::net::UnixStream;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use clap::Parser;
+use lhgd_benches::uds::{UdsRequest, UdsResponse, read_frame, write_frame};
+use lhgd_client::{Client, ClientConfig, GoalQuery, Instruction};
+use lhgd_engine::geometry::{Vec3, pose_from_array};
+use lhgd_engine::pipeline::{self, Pipeline};
+use lhgd_tests::clients::mug_query;
+use lhgd_tests::harness::{DaemonProcess, unique_service, write_config};
+use serde_json::{Value, json};
+
+#[derive(Parser)]
+struct Args {
+    /// Requests per client per configuration.
+    #[arg(long, default_value_t = 20)]
+    requests: usize,
+    /// IPC-only requests per configuration (they are cheap).
+    #[arg(long, default_value_t = 2000)]
+    ipc_requests: usize,
+    /// A tiny run (2 requests, K ≤ 8, ≤ 2 clients) to check the harness works.
+    #[arg(long)]
+    quick: bool,
+    #[arg(long, default_value = "benches")]
+    out: PathBuf,
+    // Worker mode (the coordinator re-executes itself with these).
+    #[arg(long, hide = true)]
+    worker: bool,
+    #[arg(long, hide = true, default_value = "iox")]
+    transport: String,
+    #[arg(long, hide = true, default_value = "")]
+    target: String,
+    #[arg(long, hide = true, default_value_t = 1024)]
+    points: usize,
+    #[arg(long, hide = true, default_value_t = 32)]
+    k: usize,
+    #[arg(long, hide = true, default_value_t = 1)]
+    seed: u64,
+}
+
+fn unix_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
+}
+
+/// Worker: send `requests` queries, report round trips (µs) and the span.
+fn worker(a: &Args) {
+    let queries: Vec<GoalQuery> = (0..a.requests.min(64))
+        .map(|i| mug_query(a.seed * 1000 + i as u64, a.points, a.k))
+        .collect();
+    let mut rtts = Vec::with_capacity(a.requests);
+    let mut errors = 0usize;
+    let start = unix_ns();
+    match a.transport.as_str() {
+        "iox" => {
+            let client = Client::connect(&ClientConfig {
+                service: a.target.clone(),
+                timeout: Duration::from_secs(60),
+                max_points: a.points,
+            })
+            .expect("connect");
+            for i in 0..a.requests {
+                let t = Instant::now();
+                match client.plan(&queries[i % queries.len()]) {
+                    Ok(_) => rtts.push(t.elapsed().as_nanos() as u64),
+                    Err(_) => errors += 1,
+                }
+            }
+        }
+        _ => {
+            let mut s = UnixStream::connect(&a.target).expect("connect to the UDS baseline");
+            let mut buf = Vec::new();
+            for i in 0..a.requests {
+                let q = &queries[i % queries.len()];
+                let Instruction::Text(text) = &q.instruction else { unreachable!() };
+                let r = UdsRequest {
+                    rack: q.rack.clone(),
+                    rack_pose: q.rack_pose,
+                    mug_pose: q.mug_pose,
+                    known_mug: q.known_mug.clone(),
+                    instruction: text.clone(),
+                    k: q.k as u16,
+                    seed: q.seed,
+                    cloud: q.cloud.clone(),
+                };
+                let t = Instant::now();
+                write_frame(&mut s, &r).expect("send");
+                let resp: UdsResponse = read_frame(&mut s, &mut buf).expect("receive");
+                if resp.status == 0 {
+                    rtts.push(t.elapsed().as_nanos() as u64);
+                } else {
+                    errors += 1;
+                }
+            }
+        }
+    }
+    println!("{}", json!({"rtt_ns": rtts, "errors": errors, "start_ns": start, "end_ns": unix_ns()}));
+}
+
+/// Latency summary of one configuration.
+#[derive(Debug, Clone)]
+struct Row {
+    path: String,
+    points: usize,
+    k: usize,
+    clients: usize,
+    n: usize,
+    errors: usize,
+    p50_us: f64,
+    p99_us: f64,
+    p999_us: f64,
+    max_us: f64,
+    throughput: f64,
+}
+
+fn summarise(path: &str, points: usize, k: usize, clients: usize, mut ns: Vec<u64>, errors: usize, span_s: f64) -> Row {
+    ns.sort_unstable();
+    let q = |p: f64| {
+        if ns.is_empty() {
+            f64::NAN
+        } else {
+            ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1e3
+        }
+    };
+    Row {
+        path: path.into(),
+        points,
+        k,
+        clients,
+        n: ns.len(),
+        errors,
+        p50_us: q(0.5),
+        p99_us: q(0.99),
+        p999_us: q(0.999),
+        max_us: q(1.0),
+        throughput: ns.len() as f64 / span_s.max(1e-9),
+    }
+}
+
+fn run_workers(transport: &str, target: &str, clients: usize, requests: usize, points: usize, k: usize) -> (Vec<u64>, usize, f64) {
+    let exe = std::env::current_exe().unwrap();
+    let children: Vec<_> = (0..clients)
+        .map(|c| {
+            Command::new(&exe)
+                .args(["--worker", "--transport", transport, "--target", target])
+                .args(["--requests", &requests.to_string(), "--points", &points.to_string()])
+                .args(["--k", &k.to_string(), "--seed", &(c as u64 + 1).to_string()])
+                .stdout(std::process::Stdio::piped())
+                .spawn()
+                .expect("spawn worker")
+        })
+        .collect();
+    let (mut all, mut errors, mut start, mut end) = (Vec::new(), 0usize, u64::MAX, 0u64);
+    for c in children {
+        let out = c.wait_with_output().expect("worker");
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("worker output: {e}"));
+        all.extend(v["rtt_ns"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()));
+        errors += v["errors"].as_u64().unwrap() as usize;
+        start = start.min(v["start_ns"].as_u64().unwrap());
+        end = end.max(v["end_ns"].as_u64().unwrap());
+    }
+    (all, errors, (end.saturating_sub(start)) as f64 / 1e9)
+}
+
+fn bench_daemon() -> PathBuf {
+    std::env::current_exe().unwrap().with_file_name("lhgd-bench-daemon")
+}
+
+fn start_daemon(dir: &Path, tag: &str, overrides: &[(&str, &str)], extra: &[&str]) -> DaemonProcess {
+    let service = unique_service(tag);
+    let config = write_config("rack.toml", dir, &service, overrides);
+    DaemonProcess::start(&bench_daemon(), &config, &service, extra, Duration::from_secs(120))
+}
+
+/// The in-process floor: the same queries through `Pipeline::plan` here.
+fn in_process(p: &Pipeline, requests: usize, points: usize, k: usize) -> Row {
+    let mut ns = Vec::new();
+    let t0 = Instant::now();
+    for i in 0..requests {
+        let q = mug_query(1000 + i as u64, points, k);
+        let Instruction::Text(text) = q.instruction else { unreachable!() };
+        let eq = pipeline::GoalQuery {
+            rack: q.rack,
+            rack_pose: pose_from_array(q.rack_pose).unwrap(),
+            mug_pose: q.mug_pose.map(|m| pose_from_array(m).unwrap()),
+            known_mug: q.known_mug,
+            instruction: pipeline::Instruction::Text(text),
+            cloud: q.cloud.iter().map(|&c| Vec3::from_array(c)).collect(),
+            k: q.k,
+            seed: q.seed,
+            skip_gdc: false,
+        };
+        let t = Instant::now();
+        let r = p.plan(std::slice::from_ref(&eq));
+        ns.push(t.elapsed().as_nanos() as u64);
+        assert!(r[0].is_ok(), "{:?}", r[0]);
+    }
+    summarise("in-process", points, k, 1, ns, 0, t0.elapsed().as_secs_f64())
+}
+
+fn table(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "| path | points | K | clients | n | errors | p50 ms | p99 ms | p99.9 ms | max ms | req/s |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} |\n",
+            r.path,
+            r.points,
+            r.k,
+            r.clients,
+            r.n,
+            r.errors,
+            r.p50_us / 1e3,
+            r.p99_us / 1e3,
+            r.p999_us / 1e3,
+            r.max_us / 1e3,
+            r.throughput
+        );
+    }
+    s
+}
+
+fn plot(rows: &[Row], path: &Path) {
+    use lhgd::plot::{Chart, Series};
+    let pick = |name: &str, f: &dyn Fn(&Row) -> Option<f64>| Series {
+        name: name.into(),
+        colour: match name.len() % 3 {
+            0 => [200, 60, 40],
+            1 => [40, 90, 200],
+            _ => [40, 150, 60],
+        },
+        points: rows.iter().filter_map(|r| f(r).map(|x| (x, r.p50_us / 1e3))).collect(),
+    };
+    let by_k = Chart {
+        title: "p50 latency vs K (1 client, 1024 points, T=50)".into(),
+        x_label: "K".into(),
+        y_label: "ms".into(),
+        log_y: false,
+        series: vec![
+            pick("iceoryx2 daemon", &|r| (r.path == "iceoryx2" && r.clients == 1 && r.points == 1024).then_some(r.k as f64)),
+            pick("in-process", &|r| (r.path == "in-process" && r.points == 1024).then_some(r.k as f64)),
+        ],
+    };
+    let by_clients = Chart {
+        title: "p50 latency vs clients (K=32, 1024 points)".into(),
+        x_label: "clients".into(),
+        y_label: "ms".into(),
+        log_y: false,
+        series: vec![pick("iceoryx2, batching on", &|r| {
+            (r.path == "iceoryx2" && r.k == 32 && r.points == 1024).then_some(r.clients as f64)
+        })],
+    };
+    let a = by_k.render(640, 360);
+    let b = by_clients.render(640, 360);
+    let mut img = image::RgbImage::new(1280, 360);
+    image::imageops::replace(&mut img, &a, 0, 0);
+    image::imageops::replace(&mut img, &b, 640, 0);
+    img.save(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+}
+
+fn main() {
+    let a = Args::parse();
+    if a.worker {
+        worker(&a);
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (requests, ipc_requests) = if a.quick { (2, 50) } else { (a.requests, a.ipc_requests) };
+    let ks: &[usize] = if a.quick { &[1, 8] } else { &[1, 8, 32] };
+    let clients: &[usize] = if a.quick { &[1, 2] } else { &[1, 2, 4, 8] };
+    let big = if a.quick { 2048 } else { 16384 };
+    let k_main = *ks.last().unwrap();
+    let mut rows = Vec::new();
+    let t0 = Instant::now();
+
+    eprintln!("in-process floor …");
+    let cfg_path = write_config("rack.toml", dir.path(), "lhgd-bench/inproc", &[]);
+    let checked = lhgd_daemon::config::Config::read(&cfg_path)
+        .and_then(|c| c.check(&cfg_path))
+        .expect("configs/rack.toml loads");
+    for &k in ks {
+        rows.push(in_process(&checked.pipeline, requests, 1024, k));
+    }
+    rows.push(in_process(&checked.pipeline, requests, big, k_main));
+    drop(checked);
+
+    eprintln!("iceoryx2 daemon, batching on …");
+    let mut d = start_daemon(dir.path(), "e2e", &[], &[]);
+    for &k in ks {
+        let (ns, e, span) = run_workers("iox", &d.service, 1, requests, 1024, k);
+        rows.push(summarise("iceoryx2", 1024, k, 1, ns, e, span));
+    }
+    let (ns, e, span) = run_workers("iox", &d.service, 1, requests, big, k_main);
+    rows.push(summarise("iceoryx2", big, k_main, 1, ns, e, span));
+    for &c in &clients[1..] {
+        let (ns, e, span) = run_workers("iox", &d.service, c, requests, 1024, k_main);
+        rows.push(summarise("iceoryx2", 1024, k_main, c, ns, e, span));
+    }
+    d.signal("TERM");
+    d.wait_exit(Duration::from_secs(60));
+
+    let c_batch = *clients.iter().find(|&&c| c >= 4).unwrap_or(clients.last().unwrap());
+    eprintln!("iceoryx2 daemon, batching off, {c_batch} clients …");
+    let mut d = start_daemon(dir.path(), "e2e-nobatch", &[("max_batch = 8", "max_batch = 1")], &[]);
+    let (ns, e, span) = run_workers("iox", &d.service, c_batch, requests, 1024, k_main);
+    rows.push(summarise("iceoryx2, batching off", 1024, k_main, c_batch, ns, e, span));
+    d.signal("TERM");
+    d.wait_exit(Duration::from_secs(60));
+
+    eprintln!("IPC-only (fixed answers) …");
+    let mut d = start_daemon(dir.path(), "e2e-ipc", &[], &["--ipc-only"]);
+    for pts in [1024, big] {
+        let (ns, e, span) = run_workers("iox", &d.service, 1, ipc_requests, pts, k_main);
+        rows.push(summarise("iceoryx2 IPC-only", pts, k_main, 1, ns, e, span));
+    }
+    d.signal("TERM");
+    d.wait_exit(Duration::from_secs(60));
+
+    eprintln!("UDS + bincode baseline …");
+    for (ipc_only, label) in [(true, "UDS+bincode IPC-only"), (false, "UDS+bincode")] {
+        let sock = dir.path().join(format!("uds-{ipc_only}.sock"));
+        let sock_s = sock.display().to_string();
+        let mut extra = vec!["--uds", sock_s.as_str()];
+        if ipc_only {
+            extra.push("--ipc-only");
+        }
+        let d = start_daemon(dir.path(), "e2e-uds", &[], &extra);
+        let sizes: Vec<usize> = if ipc_only { vec![1024, big] } else { vec![1024] };
+        for pts in sizes {
+            let n = if ipc_only { ipc_requests } else { requests };
+            let (ns, e, span) = run_workers("uds", &sock_s, 1, n, pts, k_main);
+            rows.push(summarise(label, pts, k_main, 1, ns, e, span));
+        }
+        drop(d);
+    }
+
+    let elapsed = t0.elapsed().as_secs_f64();
+    let md = table(&rows);
+    println!("{md}");
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_default();
+    let json_rows: Vec<Value> = rows
+        .iter()
+        .map(|r| {
+            json!({"path": r.path, "points": r.points, "k": r.k, "clients": r.clients, "n": r.n, "errors": r.errors,
+                   "p50_us": r.p50_us, "p99_us": r.p99_us, "p999_us": r.p999_us, "max_us": r.max_us, "throughput_rps": r.throughput})
+        })
+        .collect();
+    std::fs::create_dir_all(&a.out).unwrap();
+    let report = json!({
+        "machine": {"cpu": cpu, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)},
+        "requests_per_client": requests, "ipc_requests": ipc_requests, "elapsed_s": elapsed, "rows": json_rows,
+    });
+    std::fs::write(a.out.join("e2e.json"), serde_json::to_string_pretty(&report).unwrap()).unwrap();
+    plot(&rows, &a.out.join("e2e.png"));
+    eprintln!("wrote {}/e2e.json and e2e.png in {elapsed:.0} s", a.out.display());
+}
