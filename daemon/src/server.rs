@@ -121,6 +121,13 @@ impl RejectLog {
 /// The ports the loop uses besides the WaitSet's listener.
 struct Ports {
     node: Node<Svc>,
+    requests: iceoryx2::service::port_factory::request_response::PortFactory<
+        Svc,
+        [Point],
+        RequestHeader,
+        GoalResponse,
+        (),
+    >,
     server: Server<Svc, [Point], RequestHeader, GoalResponse, ()>,
     wake_clients: Notifier<Svc>,
 }
@@ -256,6 +263,7 @@ impl Daemon {
         Ok((
             Ports {
                 node,
+                requests,
                 server,
                 wake_clients,
             },
@@ -318,14 +326,7 @@ impl Daemon {
                 break;
             }
             self.intake(&ports)?;
-            // Batching: a short wait lets concurrent clients join the batch.
-            if !self.queue.is_empty()
-                && self.queue.len() < self.config.batching.max_batch
-                && !max_wait.is_zero()
-            {
-                let _ = listener.timed_wait(|_| {}, max_wait);
-                self.intake(&ports)?;
-            }
+            self.gather(&ports, max_wait)?;
             while !self.queue.is_empty() {
                 self.run_batch(&ports);
                 self.intake(&ports)?;
@@ -342,6 +343,28 @@ impl Daemon {
         drop(wake);
         drop(tick);
         Ok(self.stats)
+    }
+
+    /// The batching window: while fewer requests are queued than clients are
+    /// connected (and fewer than `max_batch`), wait up to `max_wait` for the
+    /// others to join. A lone client never waits. The window polls the
+    /// server every 20 µs instead of sleeping on the listener, whose timed
+    /// wait overshoots sub-millisecond timeouts by ~8 ms here (measured).
+    fn gather(&mut self, ports: &Ports, max_wait: Duration) -> Result<(), ServeError> {
+        let max_batch = self.config.batching.max_batch;
+        let until = Instant::now() + max_wait;
+        while !self.queue.is_empty()
+            && self.queue.len() < max_batch
+            && self.queue.len() < ports.requests.dynamic_config().number_of_clients()
+            && Instant::now() < until
+        {
+            if ports.server.has_requests().map_err(iox("polling"))? {
+                self.intake(ports)?;
+            } else {
+                std::thread::sleep(Duration::from_micros(20));
+            }
+        }
+        Ok(())
     }
 
     /// Signal received: finish what is queued, refuse what arrives, leave.

@@ -36,6 +36,9 @@ struct Args {
     k: usize,
     #[arg(long, default_value_t = 3)]
     bad_every: usize,
+    /// Mixed mode: only every Nth request is valid, the rest malformed (overrides --bad-every).
+    #[arg(long, default_value_t = 0)]
+    valid_every: usize,
     #[arg(long, default_value_t = 20_000)]
     timeout_ms: u64,
     /// Retry `Busy` answers (after a short pause) instead of counting them.
@@ -62,14 +65,23 @@ fn main() {
     let mut statuses: BTreeMap<String, usize> = BTreeMap::new();
     let mut wrong_status = 0usize;
     let mut rtts: Vec<u64> = Vec::new();
+    // At most 32 distinct queries: building one samples a mesh.
+    let queries: Vec<GoalQuery> = (0..a.requests.clamp(1, 32))
+        .map(|i| mug_query(a.seed * 1000 + i as u64, a.points, a.k))
+        .collect();
     for i in 0..a.requests {
-        let q: GoalQuery = mug_query(a.seed * 1000 + i as u64, a.points, a.k);
+        let q: GoalQuery = queries[i % queries.len()].clone();
         if a.mode == Mode::SendAndHang {
             let _inflight = client.submit(&q).expect("send");
             std::thread::sleep(Duration::from_secs(3600));
         }
-        let bad = (a.mode == Mode::Mixed && i % a.bad_every == a.bad_every - 1)
-            .then(|| Malformation::ALL[(i / a.bad_every) % Malformation::ALL.len()]);
+        let is_bad = a.mode == Mode::Mixed
+            && if a.valid_every > 0 {
+                i % a.valid_every != 0
+            } else {
+                i % a.bad_every == a.bad_every - 1
+            };
+        let bad = is_bad.then(|| Malformation::ALL[i % Malformation::ALL.len()]);
         let answer: Result<GoalAnswer, ClientError> = loop {
             let r = match bad {
                 Some(m) => {

@@ -1,0 +1,188 @@
+//! Fault tests of issue #10 with real processes: a flood of malformed
+//! requests, 100 clients killed mid-request, a full queue, a soak with RSS
+//! sampled. Each loop is bounded and stops by itself.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use lhgd_client::{Client, ClientConfig, ClientError};
+use lhgd_tests::clients::mug_query;
+use lhgd_tests::harness::{DaemonProcess, run_client, small_config, unique_service};
+
+const DAEMON: &str = env!("CARGO_BIN_EXE_lhgd-test-daemon");
+const CLIENT: &str = env!("CARGO_BIN_EXE_lhgd-test-client");
+
+fn start(tag: &str, overrides: &[(&str, &str)]) -> (tempfile::TempDir, DaemonProcess) {
+    let dir = tempfile::tempdir().unwrap();
+    let service = unique_service(tag);
+    let config = small_config(dir.path(), &service, overrides);
+    let d = DaemonProcess::start(Path::new(DAEMON), &config, &service, &[], Duration::from_secs(60));
+    (dir, d)
+}
+
+fn args(service: &str, extra: &[&str]) -> Vec<String> {
+    ["--service", service].iter().chain(extra).map(|s| s.to_string()).collect()
+}
+
+fn summary(out: &str) -> serde_json::Value {
+    serde_json::from_str(out.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {out}"))
+}
+
+fn stop(mut d: DaemonProcess) -> String {
+    d.signal("TERM");
+    assert!(d.wait_exit(Duration::from_secs(30)).success(), "{}", d.log_text());
+    d.log_text()
+}
+
+#[test]
+fn ten_thousand_malformed_requests_each_get_their_status_and_valid_ones_their_answer() {
+    let (_dir, d) = start("flood", &[]);
+    // 10 200 requests, every 51st valid: 10 000 malformed, 200 valid.
+    let (status, out, err) = run_client(
+        Path::new(CLIENT),
+        &args(&d.service, &["--mode", "mixed", "--requests", "10200", "--valid-every", "51"]),
+        Duration::from_secs(600),
+    );
+    assert!(status.success(), "{out}\n{err}");
+    let s = summary(&out);
+    assert_eq!(s["wrong_status"], 0, "{s}");
+    assert_eq!(s["ok"], 200, "{s}");
+    assert_eq!(s["invalid"], 0, "{s}");
+    let rejected: u64 = s["statuses"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(rejected, 10_000, "{s}");
+    let log = stop(d);
+    // Rejections are logged rate-limited, not one line each.
+    let lines = log.lines().filter(|l| l.contains("rejected:")).count();
+    assert!(lines < 2000, "{lines} rejection lines for 10 000 rejections");
+    assert!(log.contains("received=10200"), "{log}");
+}
+
+#[test]
+fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_memory() {
+    let (_dir, d) = start("massacre", &[("max_clients = 8", "max_clients = 24"), ("max_nodes = 16", "max_nodes = 48")]);
+    // Warm up, then take the baseline RSS.
+    let (st, out, _) = run_client(Path::new(CLIENT), &args(&d.service, &["--requests", "3"]), Duration::from_secs(120));
+    assert!(st.success(), "{out}");
+    let rss0 = d.rss_kib();
+    let mut killed = 0;
+    for wave in 0..10 {
+        let hangers: Vec<_> = (0..10)
+            .map(|i| {
+                Command::new(CLIENT)
+                    .args(args(&d.service, &["--mode", "send-and-hang", "--seed", &(wave * 10 + i + 1).to_string()]))
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        std::thread::sleep(Duration::from_millis(700));
+        for mut h in hangers {
+            h.kill().unwrap(); // SIGKILL
+            h.wait().unwrap();
+            killed += 1;
+        }
+    }
+    assert_eq!(killed, 100);
+    // Housekeeping (1 s) reclaims the dead; then the others are served as before.
+    std::thread::sleep(Duration::from_millis(2500));
+    let (st, out, err) = run_client(Path::new(CLIENT), &args(&d.service, &["--requests", "10", "--seed", "77"]), Duration::from_secs(120));
+    assert!(st.success(), "{out}\n{err}");
+    assert_eq!(summary(&out)["ok"], 10, "{out}");
+    let rss1 = d.rss_kib();
+    assert!(rss1 < rss0 + 64 * 1024, "RSS grew from {rss0} KiB to {rss1} KiB after 100 dead clients");
+    let log = stop(d);
+    assert!(log.contains("reclaimed resources of dead clients") || log.contains("dead_nodes_cleaned="), "{log}");
+    assert!(!log.contains("panicked"), "{log}");
+}
+
+#[test]
+fn a_full_queue_answers_busy_and_serves_the_rest() {
+    let (_dir, d) = start("busy", &[("max_batch = 2", "max_batch = 1"), ("queue_bound = 8", "queue_bound = 1")]);
+    let client = Client::connect(&ClientConfig {
+        service: d.service.clone(),
+        timeout: Duration::from_secs(60),
+        max_points: 2048,
+    })
+    .unwrap();
+    let (mut ok, mut busy) = (0, 0);
+    for round in 0..5u64 {
+        // Four requests in flight at once against a queue of one.
+        let inflight: Vec<_> = (0..4).map(|i| client.submit(&mug_query(round * 10 + i, 512, 4)).unwrap()).collect();
+        for f in inflight {
+            match f.wait(&client) {
+                Ok(a) => {
+                    assert_eq!(a.candidates.len(), 4);
+                    ok += 1;
+                }
+                Err(ClientError::Busy { message }) => {
+                    assert!(message.contains("queue_bound"), "{message}");
+                    busy += 1;
+                }
+                Err(e) => panic!("{e}"),
+            }
+        }
+    }
+    assert!(busy > 0, "no Busy with 4 in flight against queue_bound = 1");
+    assert!(ok >= 5, "only {ok} served");
+    drop(client);
+    let log = stop(d);
+    assert!(log.contains(&format!("busy={busy}")), "{log}");
+}
+
+#[test]
+fn a_soak_of_sustained_load_shows_no_memory_growth() {
+    let secs: u64 = std::env::var("LHGD_SOAK_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(120);
+    let (_dir, d) = start("soak", &[]);
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    let mut samples = Vec::new();
+    let mut served = 0u64;
+    let mut round = 0u64;
+    while Instant::now() < deadline {
+        let workers: Vec<_> = (0..2)
+            .map(|i| {
+                let a = args(&d.service, &["--mode", "mixed", "--requests", "30", "--seed", &(round * 2 + i + 1).to_string()]);
+                std::thread::spawn(move || run_client(Path::new(CLIENT), &a, Duration::from_secs(300)))
+            })
+            .collect();
+        for w in workers {
+            let (st, out, err) = w.join().unwrap();
+            assert!(st.success(), "{out}\n{err}");
+            let s = summary(&out);
+            assert_eq!(s["invalid"], 0, "{s}");
+            assert_eq!(s["wrong_status"], 0, "{s}");
+            served += s["ok"].as_u64().unwrap();
+        }
+        samples.push(d.rss_kib());
+        round += 1;
+    }
+    assert!(samples.len() >= 3, "soak too short: {samples:?}");
+    // No growth trend: the last third's mean stays within 10 % (+16 MiB) of the first third's.
+    let third = samples.len() / 3;
+    let mean = |s: &[u64]| s.iter().sum::<u64>() as f64 / s.len() as f64;
+    let (first, last) = (mean(&samples[..third.max(1)]), mean(&samples[samples.len() - third.max(1)..]));
+    assert!(last <= first * 1.1 + 16.0 * 1024.0, "RSS grew from {first:.0} to {last:.0} KiB: {samples:?}");
+    eprintln!("soak: {secs} s, {served} answers, RSS samples (KiB) {samples:?}");
+    stop(d);
+}
+
+#[test]
+fn the_shared_memory_of_a_daemon_is_owner_only() {
+    let (_dir, d) = start("perm", &[]);
+    use std::os::unix::fs::PermissionsExt;
+    // The daemon's data segments, dynamic configs and event managers; the
+    // 16-byte global node counter of iceoryx2 is world-writable by design.
+    let mut checked = 0;
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("iox2_") && (name.ends_with(".data") || name.ends_with(".dynamic") || name.ends_with(".event_mgmt")) {
+            if let Ok(m) = e.metadata() {
+                assert_eq!(m.permissions().mode() & 0o077, 0, "{name} is {:o}", m.permissions().mode());
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 0);
+    stop(d);
+}
