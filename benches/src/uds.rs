@@ -88,8 +88,10 @@ fn answer(pipeline: Option<&Pipeline>, r: UdsRequest) -> UdsResponse {
                 .collect(),
         };
     };
-    let (Ok(rack_pose), Ok(mug_pose)) = (pose_from_array(r.rack_pose), r.mug_pose.map(pose_from_array).transpose())
-    else {
+    let (Ok(rack_pose), Ok(mug_pose)) = (
+        pose_from_array(r.rack_pose),
+        r.mug_pose.map(pose_from_array).transpose(),
+    ) else {
         return fail("bad pose".into());
     };
     let q = GoalQuery {

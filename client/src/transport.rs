@@ -419,27 +419,40 @@ impl Client {
                 .timed_wait(|_| {}, left.min(LIVENESS))
                 .map_err(transport("waiting"))?;
             if start.elapsed() > LIVENESS && self.daemon_dead() {
-                return Err(ClientError::DaemonGone {
-                    service: self.config.service.clone(),
-                });
+                // Confirm once, a moment later, before giving up on the request.
+                std::thread::sleep(Duration::from_millis(20));
+                if pending.has_response() {
+                    continue;
+                }
+                if self.daemon_dead() {
+                    return Err(ClientError::DaemonGone {
+                        service: self.config.service.clone(),
+                    });
+                }
             }
         }
     }
 
     /// A SIGKILLed daemon leaves its server port registered; ask iceoryx2
-    /// whether any live daemon node remains.
+    /// whether a node that may be the daemon still lives. Nodes being created
+    /// or cleaned up can be momentarily unreadable: those count as alive, so
+    /// a busy machine never reports a live daemon gone.
     fn daemon_dead(&self) -> bool {
-        let mut alive = false;
-        let _ = Node::<Svc>::list(self.node.config(), |state| {
-            if let NodeState::Alive(view) = state
-                && let Some(d) = iceoryx2::node::NodeView::details(&view)
-                && d.name().as_str() == self.daemon_node
-            {
-                alive = true;
+        let mut maybe_alive = false;
+        let listed = Node::<Svc>::list(self.node.config(), |state| {
+            let candidate = match state {
+                NodeState::Alive(view) => iceoryx2::node::NodeView::details(&view)
+                    .as_ref()
+                    .is_none_or(|d| d.name().as_str() == self.daemon_node),
+                NodeState::Inaccessible(_) | NodeState::Undefined(_) => true,
+                NodeState::Dead(_) => false,
+            };
+            if candidate {
+                maybe_alive = true;
                 return CallbackProgression::Stop;
             }
             CallbackProgression::Continue
         });
-        !alive
+        listed.is_ok() && !maybe_alive
     }
 }

@@ -17,7 +17,7 @@ use std::time::Instant;
 use clap::{Parser, ValueEnum};
 use tracing::{error, info, warn};
 
-pub use server::{TestHooks, Stats};
+pub use server::{Stats, TestHooks};
 
 /// sysexits(3) codes, so scripts can tell a bad config from a runtime failure.
 pub const EX_SOFTWARE: u8 = 70;

@@ -328,7 +328,12 @@ impl Daemon {
             self.intake(&ports)?;
             let tg = Instant::now();
             self.gather(&ports, max_wait)?;
-            debug!(gather_us = tg.elapsed().as_micros() as u64, queued = self.queue.len(), clients = ports.requests.dynamic_config().number_of_clients(), "gathered");
+            debug!(
+                gather_us = tg.elapsed().as_micros() as u64,
+                queued = self.queue.len(),
+                clients = ports.requests.dynamic_config().number_of_clients(),
+                "gathered"
+            );
             while !self.queue.is_empty() {
                 self.run_batch(&ports);
                 self.intake(&ports)?;

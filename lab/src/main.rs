@@ -42,6 +42,30 @@ enum Command {
         #[arg(long)]
         unknown_mug: bool,
     },
+    /// The paper's experiments: Tables I-III, Fig. 9 and robustness rows, as
+    /// EVAL.md + eval.json + fig9.png in --out.
+    Eval {
+        #[arg(long, default_value = "assets")]
+        assets: PathBuf,
+        /// Folder holding `lhgd/`, `lhgd_ds1/` and `regression/` weights.
+        #[arg(long, default_value = "assets/weights")]
+        weights: PathBuf,
+        /// Trials per (mug, rack, instruction) combination.
+        #[arg(long, default_value_t = 50)]
+        trials: usize,
+        #[arg(long, default_value_t = 8)]
+        k: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// One rack, one seen and one unseen mug, 1 trial each: minutes, same code.
+        #[arg(long)]
+        quick: bool,
+        /// Comma-separated subset: table1,table2,table3,fig9,robustness.
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        #[arg(long, default_value = "eval")]
+        out: PathBuf,
+    },
     /// One query: ranked candidates as a table, the scene as PNG (or OBJ).
     Plan {
         #[arg(long, default_value = "assets")]
@@ -214,6 +238,25 @@ fn main() -> ExitCode {
             seed,
             out_png: &out,
             unknown_mug,
+        }),
+        Command::Eval {
+            assets,
+            weights,
+            trials,
+            k,
+            seed,
+            quick,
+            only,
+            out,
+        } => cmd::eval::run(&cmd::eval::Options {
+            assets: &assets,
+            weights: &weights,
+            trials: if quick { 1 } else { trials },
+            k,
+            seed,
+            quick,
+            only,
+            out: &out,
         }),
         Command::Plan {
             assets,

@@ -37,8 +37,14 @@ pub fn write_config(base: &str, dir: &Path, service: &str, overrides: &[(&str, &
     let mut text = std::fs::read_to_string(root.join("configs").join(base))
         .unwrap_or_else(|e| panic!("configs/{base}: {e}"));
     text = text
-        .replace("\"../assets/weights/lhgd\"", &format!("{:?}", root.join("assets/weights/lhgd").display().to_string()))
-        .replace("\"../assets\"", &format!("{:?}", root.join("assets").display().to_string()));
+        .replace(
+            "\"../assets/weights/lhgd\"",
+            &format!("{:?}", root.join("assets/weights/lhgd").display().to_string()),
+        )
+        .replace(
+            "\"../assets\"",
+            &format!("{:?}", root.join("assets").display().to_string()),
+        );
     for (from, to) in overrides {
         assert!(text.contains(from), "configs/{base} has no `{from}`");
         text = text.replace(from, to);

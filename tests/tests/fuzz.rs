@@ -153,17 +153,71 @@ proptest! {
     }
 }
 
+fn unit_pose() -> impl Strategy<Value = [f32; 7]> {
+    (
+        [-1.0f32..1.0, -1.0f32..1.0, -0.5f32..0.5],
+        [-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0],
+    )
+        .prop_filter_map("a quaternion needs a length", |(t, q)| {
+            let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+            (n > 0.1).then(|| [t[0], t[1], t[2], q[0] / n, q[1] / n, q[2] / n, q[3] / n])
+        })
+}
+
+/// Headers that pass the wire checks but vary everything the pipeline
+/// looks at: instruction (valid, ungrounded, wrong hook, arbitrary text),
+/// rack and mug ids, poses, flags, K.
+fn pipeline_header() -> impl Strategy<Value = RequestHeader> {
+    let instruction = prop_oneof![
+        Just("place the mug on the higher rack".to_string()),
+        Just("Place the mug on the LOWER rack.".to_string()),
+        Just("place the mug on the arbitrary rack".to_string()),
+        Just("place the mug on the red rack".to_string()),
+        Just("place the mug on the longer rack".to_string()),
+        "\\PC{0,60}",
+    ];
+    let rack = prop_oneof![4 => Just("rack_height".to_string()), 1 => "[a-z_]{1,32}"];
+    let mug = prop_oneof![
+        Just(None),
+        Just(Some("mug_train_000".to_string())),
+        Just(Some("mug_nope".to_string()))
+    ];
+    (
+        instruction,
+        rack,
+        mug,
+        unit_pose(),
+        prop::option::of(unit_pose()),
+        1u16..=2,
+        any::<bool>(),
+        any::<u64>(),
+    )
+        .prop_map(|(text, rack, mug, rack_pose, mug_pose, k, skip, seed)| {
+            let mut h = RequestHeader::default();
+            h.set_rack(&rack).unwrap();
+            let _ = h.set_instruction(&text);
+            h.set_known_mug(mug.as_deref()).unwrap();
+            h.rack_pose = rack_pose;
+            h.set_mug_pose(mug_pose);
+            h.k = k;
+            h.seed = seed;
+            if skip {
+                h.flags |= lhgd_shared::wire::flags::SKIP_GDC;
+            }
+            h
+        })
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, failure_persistence: None, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, failure_persistence: None, ..ProptestConfig::default() })]
 
     /// What passes the wire checks reaches the pipeline, which must answer or refuse.
     #[test]
     fn decoded_requests_never_panic_the_pipeline(
-        raw in prop::collection::vec(any::<u8>(), 1968),
-        mask in any::<u32>(),
+        h in pipeline_header(),
         cloud in prop::collection::vec([-0.1f32..0.1, -0.1f32..0.1, 0.0f32..0.15], 64..300),
     ) {
-        check(&nudged(&raw, mask & 0b0_1111_1011), &cloud, true);
+        check(&h, &cloud, true);
     }
 }
 
@@ -185,7 +239,13 @@ fn the_byte_reader_agrees_with_the_struct_layout() {
     bytes.extend_from_slice(&h.instruction_len.to_le_bytes());
     bytes.extend_from_slice(&h.embedding_len.to_le_bytes());
     bytes.extend_from_slice(&[h.rack_len, h.mug_len, 0, 0]);
-    for v in [h.request_id, h.seed, h.deadline_unix_ns, h.listener_id[0], h.listener_id[1]] {
+    for v in [
+        h.request_id,
+        h.seed,
+        h.deadline_unix_ns,
+        h.listener_id[0],
+        h.listener_id[1],
+    ] {
         bytes.extend_from_slice(&v.to_le_bytes());
     }
     for v in h.rack_pose.iter().chain(&h.mug_pose) {

@@ -26,7 +26,16 @@ fn the_python_example_gets_ranked_goal_poses() {
     );
     let out = std::process::Command::new(&python)
         .arg(repo_root().join("examples/python/hang_mug.py"))
-        .args(["--service", &service, "--k", "4", "--cycles", "2", "--points", "512"])
+        .args([
+            "--service",
+            &service,
+            "--k",
+            "4",
+            "--cycles",
+            "2",
+            "--points",
+            "512",
+        ])
         .output()
         .expect("run python");
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -22,7 +22,11 @@ fn start(tag: &str, overrides: &[(&str, &str)]) -> (tempfile::TempDir, DaemonPro
 }
 
 fn args(service: &str, extra: &[&str]) -> Vec<String> {
-    ["--service", service].iter().chain(extra).map(|s| s.to_string()).collect()
+    ["--service", service]
+        .iter()
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect()
 }
 
 fn summary(out: &str) -> serde_json::Value {
@@ -41,7 +45,10 @@ fn ten_thousand_malformed_requests_each_get_their_status_and_valid_ones_their_an
     // 10 200 requests, every 51st valid: 10 000 malformed, 200 valid.
     let (status, out, err) = run_client(
         Path::new(CLIENT),
-        &args(&d.service, &["--mode", "mixed", "--requests", "10200", "--valid-every", "51"]),
+        &args(
+            &d.service,
+            &["--mode", "mixed", "--requests", "10200", "--valid-every", "51"],
+        ),
         Duration::from_secs(600),
     );
     assert!(status.success(), "{out}\n{err}");
@@ -49,7 +56,12 @@ fn ten_thousand_malformed_requests_each_get_their_status_and_valid_ones_their_an
     assert_eq!(s["wrong_status"], 0, "{s}");
     assert_eq!(s["ok"], 200, "{s}");
     assert_eq!(s["invalid"], 0, "{s}");
-    let rejected: u64 = s["statuses"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+    let rejected: u64 = s["statuses"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
     assert_eq!(rejected, 10_000, "{s}");
     let log = stop(d);
     // Rejections are logged rate-limited, not one line each.
@@ -60,9 +72,19 @@ fn ten_thousand_malformed_requests_each_get_their_status_and_valid_ones_their_an
 
 #[test]
 fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_memory() {
-    let (_dir, d) = start("massacre", &[("max_clients = 8", "max_clients = 24"), ("max_nodes = 16", "max_nodes = 48")]);
+    let (_dir, d) = start(
+        "massacre",
+        &[
+            ("max_clients = 8", "max_clients = 24"),
+            ("max_nodes = 16", "max_nodes = 48"),
+        ],
+    );
     // Warm up, then take the baseline RSS.
-    let (st, out, _) = run_client(Path::new(CLIENT), &args(&d.service, &["--requests", "3"]), Duration::from_secs(120));
+    let (st, out, _) = run_client(
+        Path::new(CLIENT),
+        &args(&d.service, &["--requests", "3"]),
+        Duration::from_secs(120),
+    );
     assert!(st.success(), "{out}");
     let rss0 = d.rss_kib();
     let mut killed = 0;
@@ -70,7 +92,15 @@ fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_me
         let hangers: Vec<_> = (0..10)
             .map(|i| {
                 Command::new(CLIENT)
-                    .args(args(&d.service, &["--mode", "send-and-hang", "--seed", &(wave * 10 + i + 1).to_string()]))
+                    .args(args(
+                        &d.service,
+                        &[
+                            "--mode",
+                            "send-and-hang",
+                            "--seed",
+                            &(wave * 10 + i + 1).to_string(),
+                        ],
+                    ))
                     .stdout(Stdio::null())
                     .stderr(Stdio::null())
                     .spawn()
@@ -87,19 +117,35 @@ fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_me
     assert_eq!(killed, 100);
     // Housekeeping (1 s) reclaims the dead; then the others are served as before.
     std::thread::sleep(Duration::from_millis(2500));
-    let (st, out, err) = run_client(Path::new(CLIENT), &args(&d.service, &["--requests", "10", "--seed", "77"]), Duration::from_secs(120));
+    let (st, out, err) = run_client(
+        Path::new(CLIENT),
+        &args(&d.service, &["--requests", "10", "--seed", "77"]),
+        Duration::from_secs(120),
+    );
     assert!(st.success(), "{out}\n{err}");
     assert_eq!(summary(&out)["ok"], 10, "{out}");
     let rss1 = d.rss_kib();
-    assert!(rss1 < rss0 + 64 * 1024, "RSS grew from {rss0} KiB to {rss1} KiB after 100 dead clients");
+    assert!(
+        rss1 < rss0 + 64 * 1024,
+        "RSS grew from {rss0} KiB to {rss1} KiB after 100 dead clients"
+    );
     let log = stop(d);
-    assert!(log.contains("reclaimed resources of dead clients") || log.contains("dead_nodes_cleaned="), "{log}");
+    assert!(
+        log.contains("reclaimed resources of dead clients") || log.contains("dead_nodes_cleaned="),
+        "{log}"
+    );
     assert!(!log.contains("panicked"), "{log}");
 }
 
 #[test]
 fn a_full_queue_answers_busy_and_serves_the_rest() {
-    let (_dir, d) = start("busy", &[("max_batch = 2", "max_batch = 1"), ("queue_bound = 8", "queue_bound = 1")]);
+    let (_dir, d) = start(
+        "busy",
+        &[
+            ("max_batch = 2", "max_batch = 1"),
+            ("queue_bound = 8", "queue_bound = 1"),
+        ],
+    );
     let client = Client::connect(&ClientConfig {
         service: d.service.clone(),
         timeout: Duration::from_secs(60),
@@ -109,7 +155,9 @@ fn a_full_queue_answers_busy_and_serves_the_rest() {
     let (mut ok, mut busy) = (0, 0);
     for round in 0..5u64 {
         // Four requests in flight at once against a queue of one.
-        let inflight: Vec<_> = (0..4).map(|i| client.submit(&mug_query(round * 10 + i, 512, 4)).unwrap()).collect();
+        let inflight: Vec<_> = (0..4)
+            .map(|i| client.submit(&mug_query(round * 10 + i, 512, 4)).unwrap())
+            .collect();
         for f in inflight {
             match f.wait(&client) {
                 Ok(a) => {
@@ -133,7 +181,10 @@ fn a_full_queue_answers_busy_and_serves_the_rest() {
 
 #[test]
 fn a_soak_of_sustained_load_shows_no_memory_growth() {
-    let secs: u64 = std::env::var("LHGD_SOAK_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(120);
+    let secs: u64 = std::env::var("LHGD_SOAK_SECS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(120);
     let (_dir, d) = start("soak", &[]);
     let deadline = Instant::now() + Duration::from_secs(secs);
     let mut samples = Vec::new();
@@ -142,7 +193,17 @@ fn a_soak_of_sustained_load_shows_no_memory_growth() {
     while Instant::now() < deadline {
         let workers: Vec<_> = (0..2)
             .map(|i| {
-                let a = args(&d.service, &["--mode", "mixed", "--requests", "30", "--seed", &(round * 2 + i + 1).to_string()]);
+                let a = args(
+                    &d.service,
+                    &[
+                        "--mode",
+                        "mixed",
+                        "--requests",
+                        "30",
+                        "--seed",
+                        &(round * 2 + i + 1).to_string(),
+                    ],
+                );
                 std::thread::spawn(move || run_client(Path::new(CLIENT), &a, Duration::from_secs(300)))
             })
             .collect();
@@ -161,8 +222,14 @@ fn a_soak_of_sustained_load_shows_no_memory_growth() {
     // No growth trend: the last third's mean stays within 10 % (+16 MiB) of the first third's.
     let third = samples.len() / 3;
     let mean = |s: &[u64]| s.iter().sum::<u64>() as f64 / s.len() as f64;
-    let (first, last) = (mean(&samples[..third.max(1)]), mean(&samples[samples.len() - third.max(1)..]));
-    assert!(last <= first * 1.1 + 16.0 * 1024.0, "RSS grew from {first:.0} to {last:.0} KiB: {samples:?}");
+    let (first, last) = (
+        mean(&samples[..third.max(1)]),
+        mean(&samples[samples.len() - third.max(1)..]),
+    );
+    assert!(
+        last <= first * 1.1 + 16.0 * 1024.0,
+        "RSS grew from {first:.0} to {last:.0} KiB: {samples:?}"
+    );
     eprintln!("soak: {secs} s, {served} answers, RSS samples (KiB) {samples:?}");
     stop(d);
 }
@@ -176,9 +243,16 @@ fn the_shared_memory_of_a_daemon_is_owner_only() {
     let mut checked = 0;
     for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        if name.starts_with("iox2_") && (name.ends_with(".data") || name.ends_with(".dynamic") || name.ends_with(".event_mgmt")) {
+        if name.starts_with("iox2_")
+            && (name.ends_with(".data") || name.ends_with(".dynamic") || name.ends_with(".event_mgmt"))
+        {
             if let Ok(m) = e.metadata() {
-                assert_eq!(m.permissions().mode() & 0o077, 0, "{name} is {:o}", m.permissions().mode());
+                assert_eq!(
+                    m.permissions().mode() & 0o077,
+                    0,
+                    "{name} is {:o}",
+                    m.permissions().mode()
+                );
                 checked += 1;
             }
         }

@@ -83,7 +83,9 @@ fn worker(a: &Args) {
             let mut buf = Vec::new();
             for i in 0..a.requests {
                 let q = &queries[i % queries.len()];
-                let Instruction::Text(text) = &q.instruction else { unreachable!() };
+                let Instruction::Text(text) = &q.instruction else {
+                    unreachable!()
+                };
                 let r = UdsRequest {
                     rack: q.rack.clone(),
                     rack_pose: q.rack_pose,
@@ -105,7 +107,10 @@ fn worker(a: &Args) {
             }
         }
     }
-    println!("{}", json!({"rtt_ns": rtts, "errors": errors, "start_ns": start, "end_ns": unix_ns()}));
+    println!(
+        "{}",
+        json!({"rtt_ns": rtts, "errors": errors, "start_ns": start, "end_ns": unix_ns()})
+    );
 }
 
 /// Latency summary of one configuration.
@@ -124,7 +129,15 @@ struct Row {
     throughput: f64,
 }
 
-fn summarise(path: &str, points: usize, k: usize, clients: usize, mut ns: Vec<u64>, errors: usize, span_s: f64) -> Row {
+fn summarise(
+    path: &str,
+    points: usize,
+    k: usize,
+    clients: usize,
+    mut ns: Vec<u64>,
+    errors: usize,
+    span_s: f64,
+) -> Row {
     ns.sort_unstable();
     let q = |p: f64| {
         if ns.is_empty() {
@@ -148,13 +161,25 @@ fn summarise(path: &str, points: usize, k: usize, clients: usize, mut ns: Vec<u6
     }
 }
 
-fn run_workers(transport: &str, target: &str, clients: usize, requests: usize, points: usize, k: usize) -> (Vec<u64>, usize, f64) {
+fn run_workers(
+    transport: &str,
+    target: &str,
+    clients: usize,
+    requests: usize,
+    points: usize,
+    k: usize,
+) -> (Vec<u64>, usize, f64) {
     let exe = std::env::current_exe().unwrap();
     let children: Vec<_> = (0..clients)
         .map(|c| {
             Command::new(&exe)
                 .args(["--worker", "--transport", transport, "--target", target])
-                .args(["--requests", &requests.to_string(), "--points", &points.to_string()])
+                .args([
+                    "--requests",
+                    &requests.to_string(),
+                    "--points",
+                    &points.to_string(),
+                ])
                 .args(["--k", &k.to_string(), "--seed", &(c as u64 + 1).to_string()])
                 .stdout(std::process::Stdio::piped())
                 .spawn()
@@ -165,7 +190,13 @@ fn run_workers(transport: &str, target: &str, clients: usize, requests: usize, p
     for c in children {
         let out = c.wait_with_output().expect("worker");
         let v: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("worker output: {e}"));
-        all.extend(v["rtt_ns"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()));
+        all.extend(
+            v["rtt_ns"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_u64().unwrap()),
+        );
         errors += v["errors"].as_u64().unwrap() as usize;
         start = start.min(v["start_ns"].as_u64().unwrap());
         end = end.max(v["end_ns"].as_u64().unwrap());
@@ -174,13 +205,21 @@ fn run_workers(transport: &str, target: &str, clients: usize, requests: usize, p
 }
 
 fn bench_daemon() -> PathBuf {
-    std::env::current_exe().unwrap().with_file_name("lhgd-bench-daemon")
+    std::env::current_exe()
+        .unwrap()
+        .with_file_name("lhgd-bench-daemon")
 }
 
 fn start_daemon(dir: &Path, tag: &str, overrides: &[(&str, &str)], extra: &[&str]) -> DaemonProcess {
     let service = unique_service(tag);
     let config = write_config("rack.toml", dir, &service, overrides);
-    DaemonProcess::start(&bench_daemon(), &config, &service, extra, Duration::from_secs(120))
+    DaemonProcess::start(
+        &bench_daemon(),
+        &config,
+        &service,
+        extra,
+        Duration::from_secs(120),
+    )
 }
 
 /// The in-process floor: the same queries through `Pipeline::plan` here.
@@ -189,7 +228,9 @@ fn in_process(p: &Pipeline, requests: usize, points: usize, k: usize) -> Row {
     let t0 = Instant::now();
     for i in 0..requests {
         let q = mug_query(1000 + i as u64, points, k);
-        let Instruction::Text(text) = q.instruction else { unreachable!() };
+        let Instruction::Text(text) = q.instruction else {
+            unreachable!()
+        };
         let eq = pipeline::GoalQuery {
             rack: q.rack,
             rack_pose: pose_from_array(q.rack_pose).unwrap(),
@@ -241,7 +282,10 @@ fn plot(rows: &[Row], path: &Path) {
             1 => [40, 90, 200],
             _ => [40, 150, 60],
         },
-        points: rows.iter().filter_map(|r| f(r).map(|x| (x, r.p50_us / 1e3))).collect(),
+        points: rows
+            .iter()
+            .filter_map(|r| f(r).map(|x| (x, r.p50_us / 1e3)))
+            .collect(),
     };
     let by_k = Chart {
         title: "p50 latency vs K (1 client, 1024 points, T=50)".into(),
@@ -249,8 +293,12 @@ fn plot(rows: &[Row], path: &Path) {
         y_label: "ms".into(),
         log_y: false,
         series: vec![
-            pick("iceoryx2 daemon", &|r| (r.path == "iceoryx2" && r.clients == 1 && r.points == 1024).then_some(r.k as f64)),
-            pick("in-process", &|r| (r.path == "in-process" && r.points == 1024).then_some(r.k as f64)),
+            pick("iceoryx2 daemon", &|r| {
+                (r.path == "iceoryx2" && r.clients == 1 && r.points == 1024).then_some(r.k as f64)
+            }),
+            pick("in-process", &|r| {
+                (r.path == "in-process" && r.points == 1024).then_some(r.k as f64)
+            }),
         ],
     };
     let by_clients = Chart {
@@ -267,7 +315,8 @@ fn plot(rows: &[Row], path: &Path) {
     let mut img = image::RgbImage::new(1280, 360);
     image::imageops::replace(&mut img, &a, 0, 0);
     image::imageops::replace(&mut img, &b, 640, 0);
-    img.save(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    img.save(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
 }
 
 fn main() {
@@ -277,7 +326,11 @@ fn main() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let (requests, ipc_requests) = if a.quick { (2, 50) } else { (a.requests, a.ipc_requests) };
+    let (requests, ipc_requests) = if a.quick {
+        (2, 50)
+    } else {
+        (a.requests, a.ipc_requests)
+    };
     let ks: &[usize] = if a.quick { &[1, 8] } else { &[1, 8, 32] };
     let clients: &[usize] = if a.quick { &[1, 2] } else { &[1, 2, 4, 8] };
     let big = if a.quick { 2048 } else { 16384 };
@@ -311,11 +364,27 @@ fn main() {
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
 
-    let c_batch = *clients.iter().find(|&&c| c >= 4).unwrap_or(clients.last().unwrap());
+    let c_batch = *clients
+        .iter()
+        .find(|&&c| c >= 4)
+        .unwrap_or(clients.last().unwrap());
     eprintln!("iceoryx2 daemon, batching off, {c_batch} clients …");
-    let mut d = start_daemon(dir.path(), "e2e-nobatch", &[("max_batch = 8", "max_batch = 1")], &[]);
+    let mut d = start_daemon(
+        dir.path(),
+        "e2e-nobatch",
+        &[("max_batch = 8", "max_batch = 1")],
+        &[],
+    );
     let (ns, e, span) = run_workers("iox", &d.service, c_batch, requests, 1024, k_main);
-    rows.push(summarise("iceoryx2, batching off", 1024, k_main, c_batch, ns, e, span));
+    rows.push(summarise(
+        "iceoryx2, batching off",
+        1024,
+        k_main,
+        c_batch,
+        ns,
+        e,
+        span,
+    ));
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
 
@@ -351,7 +420,11 @@ fn main() {
     println!("{md}");
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_default();
     let json_rows: Vec<Value> = rows
         .iter()
@@ -365,7 +438,11 @@ fn main() {
         "machine": {"cpu": cpu, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)},
         "requests_per_client": requests, "ipc_requests": ipc_requests, "elapsed_s": elapsed, "rows": json_rows,
     });
-    std::fs::write(a.out.join("e2e.json"), serde_json::to_string_pretty(&report).unwrap()).unwrap();
+    std::fs::write(
+        a.out.join("e2e.json"),
+        serde_json::to_string_pretty(&report).unwrap(),
+    )
+    .unwrap();
     plot(&rows, &a.out.join("e2e.png"));
     eprintln!("wrote {}/e2e.json and e2e.png in {elapsed:.0} s", a.out.display());
 }

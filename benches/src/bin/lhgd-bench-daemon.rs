@@ -28,7 +28,8 @@ fn main() -> ExitCode {
     let Some(path) = cli.uds else {
         return lhgd_daemon::run(cli.daemon, hooks);
     };
-    let checked = lhgd_daemon::config::Config::read(&cli.daemon.config).and_then(|c| c.check(&cli.daemon.config));
+    let checked =
+        lhgd_daemon::config::Config::read(&cli.daemon.config).and_then(|c| c.check(&cli.daemon.config));
     let checked = match checked {
         Ok(c) => c,
         Err(e) => {

@@ -3,5 +3,6 @@
 pub mod assets;
 pub mod dataset;
 pub mod demo;
+pub mod eval;
 pub mod plan;
 pub mod show_scene;

@@ -113,12 +113,20 @@ fn main() {
                     break Err(ClientError::Rejected {
                         request_id: resp.request_id,
                         status: got.unwrap_or(Status::Internal),
-                        message: String::new(),
+                        message: RAW_MARK.into(),
                     });
                 }
             }
         };
-        if bad.is_some() {
+        if let Some(m) = bad {
+            // A raw answer was counted above; anything else (timeout, transport) is a defect.
+            match &answer {
+                Err(ClientError::Rejected { message, .. }) if message == RAW_MARK => {}
+                other => {
+                    wrong_status += 1;
+                    invalid.push(format!("{m:?}: no status answer: {other:?}"));
+                }
+            }
             continue;
         }
         match answer {
@@ -155,6 +163,9 @@ fn main() {
         })
     );
 }
+
+/// Marks the synthetic error that carries a raw answer's status.
+const RAW_MARK: &str = "raw answer";
 
 enum Outcome {
     Answer(GoalAnswer),
