@@ -191,3 +191,45 @@ fn plan_prints_ranked_candidates_and_writes_the_scene() {
         "{err}"
     );
 }
+
+#[test]
+fn eval_quick_writes_every_table_with_computed_numbers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = lhgd()
+        .args(["eval", "--quick", "--k", "4"])
+        .arg("--assets")
+        .arg(repo_assets())
+        .arg("--weights")
+        .arg(repo_assets().join("weights"))
+        .arg("--out")
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let md = std::fs::read_to_string(tmp.path().join("EVAL.md")).unwrap();
+    for section in ["## Table I", "## Table II", "## Table III", "## Fig. 9", "## Beyond the paper", "procedural mugs"] {
+        assert!(md.contains(section), "no `{section}` in:\n{md}");
+    }
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("eval.json")).unwrap()).unwrap();
+    let rows = |t: &str| j[t].as_array().unwrap_or_else(|| panic!("no {t}")).clone();
+    for t in ["table1", "table2", "table3", "fig9", "robustness"] {
+        for r in rows(t) {
+            for key in ["sr_nt", "sr_total", "drop_test", "rejected"] {
+                let v = r[key].as_f64().unwrap_or_else(|| panic!("{t}: {key} missing in {r}"));
+                assert!((0.0..=1.0).contains(&v), "{t}: {key} = {v}");
+            }
+        }
+    }
+    assert_eq!(rows("fig9").len(), 5);
+    // The wrong instruction is refused every time; the right ones are answered.
+    let t3 = rows("table3");
+    assert_eq!(t3[2]["rejected"], 1.0, "{t3:?}");
+    assert_eq!(t3[0]["rejected"], 0.0, "{t3:?}");
+    // On the multimodal task the regression baseline does not beat LHGD.
+    let t1 = rows("table1");
+    let lhgd_sr = t1[0]["sr_total"].as_f64().unwrap() + t1[1]["sr_total"].as_f64().unwrap();
+    let reg_sr = t1[2]["sr_total"].as_f64().unwrap() + t1[3]["sr_total"].as_f64().unwrap();
+    assert!(reg_sr <= lhgd_sr, "regression {reg_sr} > LHGD {lhgd_sr}");
+    assert_eq!(&std::fs::read(tmp.path().join("fig9.png")).unwrap()[1..4], b"PNG");
+}

@@ -362,7 +362,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
     let gdc = GdcParams::default();
     let lhgd = load(o.assets, &o.weights.join("lhgd"), gdc.clone())?;
     let mut report = format!(
-        "# Evaluation (`lhgd eval{}`)\n\nThe data differ from the paper's: procedural mugs and racks with rapier physics here, ShapeNet mugs in Robosuite there. {} trial(s) per combination, K = {}, T = 50 reverse steps, GDC ≤ {} iterations at t_c = {}, seed {}. Each trial draws a random rack pose and a random initial mug pose; success = the hook threads the handle and no overlap beyond 0.5 mm; *drop* = the top goal still hangs after 2 s released in rapier. SR_nt judges the top raw sample, SR_total the top candidate after GDC; T_avg = mean GDC iterations of the successful trials; ε_R, ε_t = distance of the top candidate to the nearest physics demo (Dataset 2, rack frame).\n\n",
+        "# Evaluation (`lhgd eval{}`)\n\nThe data differ from the paper's: procedural mugs and racks with rapier physics here, ShapeNet mugs in Robosuite there. {} trial(s) per combination, K = {}, T = 50 reverse steps, GDC ≤ {} iterations at t_c = {}, seed {}. Each trial draws a random rack pose and a random initial mug pose; success = the hook threads the handle and no overlap beyond 0.5 mm; *drop* = the top goal still hangs after 2 s released in rapier. SR_nt judges the top-ranked raw sample (K samples scored by C_GDC, no correction), SR_total the top candidate after GDC; T_avg = mean GDC iterations of the successful trials; ε_R, ε_t = distance of the top candidate to the nearest physics demo (Dataset 2, rack frame).\n\n",
         if o.quick { " --quick" } else { "" },
         o.trials,
         o.k,
@@ -450,9 +450,9 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         let mut rows = Vec::new();
         let mut js = Vec::new();
         let paper = [
-            ("29.2 %", "94.0 %", "23.36", "0.0072"),
-            ("33.6 %", "92.8 %", "22.12", "0.0094"),
-            ("2.8 % / 31.2 %", "/", "56.84 / 16.94", "0.0093 / 0.0080"),
+            "29.2 % / 94.0 % / 23.36 / 0.0072",
+            "33.6 % / 92.8 % / 22.12 / 0.0094",
+            "TAX-Pose DS1: 2.8 % / – / 56.84 / 0.0093; DS2: 31.2 % / – / 16.94 / 0.0080",
         ];
         for ((name, p), pap) in [
             ("LHGD (Dataset 1)", &ds1),
@@ -470,7 +470,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                 pct(r.drop),
                 format!("{:.2}", r.eps_r),
                 format!("{:.4}", r.eps_t),
-                format!("{} / {} / {} / {}", pap.0, pap.1, pap.2, pap.3),
+                pap.to_string(),
             ]);
             js.push(row_json(&r));
         }
