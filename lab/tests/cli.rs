@@ -207,7 +207,14 @@ fn eval_quick_writes_every_table_with_computed_numbers() {
         .unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let md = std::fs::read_to_string(tmp.path().join("EVAL.md")).unwrap();
-    for section in ["## Table I", "## Table II", "## Table III", "## Fig. 9", "## Beyond the paper", "procedural mugs"] {
+    for section in [
+        "## Table I",
+        "## Table II",
+        "## Table III",
+        "## Fig. 9",
+        "## Beyond the paper",
+        "procedural mugs",
+    ] {
         assert!(md.contains(section), "no `{section}` in:\n{md}");
     }
     let j: serde_json::Value =
@@ -216,7 +223,9 @@ fn eval_quick_writes_every_table_with_computed_numbers() {
     for t in ["table1", "table2", "table3", "fig9", "robustness"] {
         for r in rows(t) {
             for key in ["sr_nt", "sr_total", "drop_test", "rejected"] {
-                let v = r[key].as_f64().unwrap_or_else(|| panic!("{t}: {key} missing in {r}"));
+                let v = r[key]
+                    .as_f64()
+                    .unwrap_or_else(|| panic!("{t}: {key} missing in {r}"));
                 assert!((0.0..=1.0).contains(&v), "{t}: {key} = {v}");
             }
         }

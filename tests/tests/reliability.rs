@@ -245,16 +245,11 @@ fn the_shared_memory_of_a_daemon_is_owner_only() {
         let name = e.file_name().to_string_lossy().into_owned();
         if name.starts_with("iox2_")
             && (name.ends_with(".data") || name.ends_with(".dynamic") || name.ends_with(".event_mgmt"))
+            && let Ok(m) = e.metadata()
         {
-            if let Ok(m) = e.metadata() {
-                assert_eq!(
-                    m.permissions().mode() & 0o077,
-                    0,
-                    "{name} is {:o}",
-                    m.permissions().mode()
-                );
-                checked += 1;
-            }
+            let mode = m.permissions().mode();
+            assert_eq!(mode & 0o077, 0, "{name} is {mode:o}");
+            checked += 1;
         }
     }
     assert!(checked > 0);

@@ -59,6 +59,9 @@ enum Observation {
     NoisyPartial,
 }
 
+/// The instructions of a rack (with the hook each must reach) for one experiment.
+type Sentences<'a> = dyn Fn(&Rack, usize) -> Vec<(String, Option<usize>)> + 'a;
+
 #[derive(Debug, Clone)]
 struct Trial {
     mug: String,
@@ -371,33 +374,30 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         o.seed
     );
     let mut json_out = serde_json::Map::new();
-    let trials_for = |mugs: &[&Mug],
-                      racks: &[&Rack],
-                      sentence_of: &dyn Fn(&Rack, usize) -> Vec<(String, Option<usize>)>,
-                      base: u64,
-                      obs: Observation| {
-        let mut v = Vec::new();
-        for (mi, m) in mugs.iter().enumerate() {
-            for (ri, r) in racks.iter().enumerate() {
-                for (si, (text, hook)) in sentence_of(r, ri).into_iter().enumerate() {
-                    for i in 0..o.trials {
-                        v.push(Trial {
-                            mug: m.meta.id.clone(),
-                            rack: r.meta.id.clone(),
-                            instruction: text.clone(),
-                            hook,
-                            seed: o.seed * 1_000_003
-                                + base
-                                + ((mi * 97 + ri) * 31 + si) as u64 * 1000
-                                + i as u64,
-                            observation: obs,
-                        });
+    let trials_for =
+        |mugs: &[&Mug], racks: &[&Rack], sentence_of: &Sentences<'_>, base: u64, obs: Observation| {
+            let mut v = Vec::new();
+            for (mi, m) in mugs.iter().enumerate() {
+                for (ri, r) in racks.iter().enumerate() {
+                    for (si, (text, hook)) in sentence_of(r, ri).into_iter().enumerate() {
+                        for i in 0..o.trials {
+                            v.push(Trial {
+                                mug: m.meta.id.clone(),
+                                rack: r.meta.id.clone(),
+                                instruction: text.clone(),
+                                hook,
+                                seed: o.seed * 1_000_003
+                                    + base
+                                    + ((mi * 97 + ri) * 31 + si) as u64 * 1000
+                                    + i as u64,
+                                observation: obs,
+                            });
+                        }
                     }
                 }
             }
-        }
-        v
-    };
+            v
+        };
     let arbitrary = |_: &Rack, _: usize| vec![(sentence("arbitrary"), None)];
     let each_hook = |r: &Rack, _: usize| {
         r.hooks
