@@ -122,7 +122,7 @@ pub struct Client {
     wake_daemon: Notifier<Svc>,
     listener: Listener<Svc>,
     listener_id: u128,
-    daemon_node: String,
+    last_liveness_check: std::cell::Cell<Instant>,
     node: Node<Svc>,
 }
 
@@ -273,7 +273,7 @@ impl Client {
             wake_daemon,
             listener,
             listener_id,
-            daemon_node: names.daemon_node.clone(),
+            last_liveness_check: std::cell::Cell::new(Instant::now()),
             node,
         })
     }
@@ -418,41 +418,15 @@ impl Client {
             self.listener
                 .timed_wait(|_| {}, left.min(LIVENESS))
                 .map_err(transport("waiting"))?;
-            if start.elapsed() > LIVENESS && self.daemon_dead() {
-                // Confirm once, a moment later, before giving up on the request.
-                std::thread::sleep(Duration::from_millis(20));
-                if pending.has_response() {
-                    continue;
-                }
-                if self.daemon_dead() {
-                    return Err(ClientError::DaemonGone {
-                        service: self.config.service.clone(),
-                    });
-                }
+            if start.elapsed() > LIVENESS && self.last_liveness_check.get().elapsed() >= LIVENESS {
+                // A SIGKILLed daemon leaves its server port registered. Living
+                // processes reclaim dead ones in iceoryx2; doing it here drops
+                // the dead server, which `is_connected` then reports. A node
+                // counts as dead only when its process is gone (lock-based
+                // monitoring), so a busy but live daemon is never given up.
+                self.last_liveness_check.set(Instant::now());
+                let _ = self.node.try_cleanup_dead_nodes();
             }
         }
-    }
-
-    /// A SIGKILLed daemon leaves its server port registered; ask iceoryx2
-    /// whether a node that may be the daemon still lives. Nodes being created
-    /// or cleaned up can be momentarily unreadable: those count as alive, so
-    /// a busy machine never reports a live daemon gone.
-    fn daemon_dead(&self) -> bool {
-        let mut maybe_alive = false;
-        let listed = Node::<Svc>::list(self.node.config(), |state| {
-            let candidate = match state {
-                NodeState::Alive(view) => iceoryx2::node::NodeView::details(&view)
-                    .as_ref()
-                    .is_none_or(|d| d.name().as_str() == self.daemon_node),
-                NodeState::Inaccessible(_) | NodeState::Undefined(_) => true,
-                NodeState::Dead(_) => false,
-            };
-            if candidate {
-                maybe_alive = true;
-                return CallbackProgression::Stop;
-            }
-            CallbackProgression::Continue
-        });
-        listed.is_ok() && !maybe_alive
     }
 }

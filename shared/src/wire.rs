@@ -558,7 +558,7 @@ pub struct ServiceNames {
     /// Event: the daemon notifies a client's listener after answering.
     pub wake_clients: String,
     /// iceoryx2 node name of the daemon serving it: how a starting daemon
-    /// finds a live rival and a waiting client notices a dead daemon.
+    /// finds a live rival (and an operator finds the daemon in `iox2 node list`).
     pub daemon_node: String,
 }
 
