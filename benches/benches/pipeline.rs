@@ -55,6 +55,9 @@ fn bench(c: &mut Criterion) {
         .collect();
     let params = GdcParams::default();
     let mut g = c.benchmark_group("gdc");
+    g.bench_function("1 free candidate (overlap test + C_GDC)", |b| {
+        b.iter(|| correct_and_rank(&model, black_box(&free[..1]), rack, -Vec3::Z, &params, 1).unwrap())
+    });
     g.bench_function("32 free candidates (overlap test + C_GDC)", |b| {
         b.iter(|| correct_and_rank(&model, black_box(&free), rack, -Vec3::Z, &params, 1).unwrap())
     });

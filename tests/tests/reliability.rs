@@ -125,6 +125,7 @@ fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_me
     assert!(st.success(), "{out}\n{err}");
     assert_eq!(summary(&out)["ok"], 10, "{out}");
     let rss1 = d.rss_kib();
+    eprintln!("100 clients SIGKILLed mid-request: daemon RSS {rss0} KiB before, {rss1} KiB after");
     assert!(
         rss1 < rss0 + 64 * 1024,
         "RSS grew from {rss0} KiB to {rss1} KiB after 100 dead clients"
