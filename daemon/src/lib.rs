@@ -19,6 +19,10 @@ use tracing::{error, info, warn};
 
 pub use server::{Stats, TestHooks};
 
+/// The allocator the daemon binaries use: burn allocates per tensor op, and
+/// glibc malloc made the network up to 3× slower here (../shared/notes/burn-0.22-cpu.md).
+pub use mimalloc::MiMalloc;
+
 /// sysexits(3) codes, so scripts can tell a bad config from a runtime failure.
 pub const EX_SOFTWARE: u8 = 70;
 pub const EX_UNAVAILABLE: u8 = 69;

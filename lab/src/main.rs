@@ -4,6 +4,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+
+/// burn allocates per tensor op; mimalloc is ~3× faster than glibc's malloc for it.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use lhgd::cmd;
 use lhgd_engine::scene::library::{DEFAULT_SEED, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS};
 

@@ -14,6 +14,10 @@ use std::process::Command;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use clap::Parser;
+
+// The in-process floor runs here: the same allocator as the daemon.
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
 use lhgd_benches::uds::{UdsRequest, UdsResponse, read_frame, write_frame};
 use lhgd_client::{Client, ClientConfig, GoalQuery, Instruction};
 use lhgd_engine::geometry::{Vec3, pose_from_array};

@@ -7,6 +7,9 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+
 #[derive(Parser)]
 struct BenchCli {
     #[command(flatten)]

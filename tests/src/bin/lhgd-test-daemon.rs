@@ -6,6 +6,9 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+
 #[derive(Parser)]
 struct TestCli {
     #[command(flatten)]
