@@ -394,15 +394,26 @@ impl Client {
     fn wait(&self, pending: &Pending, request_id: u64, start: Instant) -> Result<GoalResponse, ClientError> {
         // How often a sleeping client checks that the daemon still lives.
         const LIVENESS: Duration = Duration::from_millis(100);
-        loop {
+        let ours = |pending: &Pending| -> Result<Option<GoalResponse>, ClientError> {
             while let Some(r) = pending.receive().map_err(transport("receiving"))? {
                 // An answer meant for a dead client whose connection slot this
                 // client inherited can arrive here; the id tells them apart.
                 if r.payload().request_id == request_id {
-                    return Ok(*r.payload());
+                    return Ok(Some(*r.payload()));
                 }
             }
+            Ok(None)
+        };
+        loop {
+            if let Some(r) = ours(pending)? {
+                return Ok(r);
+            }
             if !pending.is_connected() {
+                // The daemon drops its side right after answering: the answer
+                // may have landed between the receive above and this check.
+                if let Some(r) = ours(pending)? {
+                    return Ok(r);
+                }
                 return Err(ClientError::DaemonGone {
                     service: self.config.service.clone(),
                 });
