@@ -95,6 +95,40 @@ struct Pending {
     received: Instant,
 }
 
+/// What answering a request needs once its query has gone to the pipeline.
+struct Reply {
+    active: Active,
+    request_id: u64,
+    listener: u128,
+    deadline_unix_ns: Option<u64>,
+    received: Instant,
+}
+
+impl Pending {
+    /// Moves the query out (the pipeline takes a slice of queries; the cloud
+    /// is not copied again) and keeps the rest for the answer.
+    fn split(self) -> (GoalQuery, Reply) {
+        let Pending {
+            active,
+            query,
+            request_id,
+            listener,
+            deadline_unix_ns,
+            received,
+        } = self;
+        (
+            query,
+            Reply {
+                active,
+                request_id,
+                listener,
+                deadline_unix_ns,
+                received,
+            },
+        )
+    }
+}
+
 /// Rate-limits rejection logs: a flood of bad requests costs one line per second per status.
 #[derive(Default)]
 struct RejectLog {
@@ -476,13 +510,13 @@ impl Daemon {
         self.stats.batches += 1;
         let started = Instant::now();
         let size = batch.len() as u32;
-        let queries: Vec<GoalQuery> = batch.iter().map(|p| p.query.clone()).collect();
+        let (queries, replies): (Vec<GoalQuery>, Vec<Reply>) = batch.into_iter().map(Pending::split).unzip();
         let pipeline = &self.pipeline;
         let faults = self.hooks_for_tests;
         if self.hooks_for_tests.ipc_only {
-            for p in batch {
+            for (p, q) in replies.into_iter().zip(&queries) {
                 let mut r = convert::error_response(p.request_id, Status::Ok, "");
-                r.count = p.query.k.min(r.candidates.len()) as u16;
+                r.count = q.k.min(r.candidates.len()) as u16;
                 r.timings.batch_size = size;
                 r.timings.total_us = p.received.elapsed().as_micros() as u32;
                 self.stats.answered += 1;
@@ -506,7 +540,7 @@ impl Daemon {
                     batch = size,
                     "a panic aborted this batch; answering Internal and serving on"
                 );
-                for p in batch {
+                for p in replies {
                     let r = convert::error_response(
                         p.request_id,
                         Status::Internal,
@@ -518,10 +552,10 @@ impl Daemon {
             }
         };
         let done_ns = now_unix_ns();
-        for (p, result) in batch.into_iter().zip(results) {
+        for ((p, q), result) in replies.into_iter().zip(&queries).zip(results) {
             let mut r = match &result {
                 Ok(a) => {
-                    let hooks = self.hooks.get(&p.query.rack).map_or(&[][..], Vec::as_slice);
+                    let hooks = self.hooks.get(&q.rack).map_or(&[][..], Vec::as_slice);
                     convert::answer_response(p.request_id, a, hooks)
                 }
                 Err(e) => {
