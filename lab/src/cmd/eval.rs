@@ -30,6 +30,7 @@ use rayon::prelude::*;
 use serde_json::{Value, json};
 
 use crate::dataset::demos::{DemoParams, Variant, demos_for_pair, pair_rng};
+use crate::dataset::samples::{CloudOptions, observe};
 use crate::physics::drop_test;
 use crate::plot::{Chart, Series};
 
@@ -55,7 +56,7 @@ enum Observation {
     Perturbed,
     /// No pose given: estimated from the cloud.
     Withheld,
-    /// 1 mm Gaussian sensor noise and only the half of the mug facing the camera.
+    /// 1 mm Gaussian sensor noise and only the half of the mug facing a random view.
     NoisyPartial,
 }
 
@@ -212,10 +213,20 @@ fn run_trial(p: &Pipeline, demos: &Demos, t: &Trial, k: usize) -> Outcome {
             rng.random_range(0.05..0.25),
         ),
     );
-    let mut cloud: Vec<Vec3> = mug
-        .sample_cloud(1024, &mut rng)
+    // The dataset's own sensor model, so the robustness row tests what the
+    // dataset options (`lhgd dataset --noise-std --partial-view`) would train for.
+    let view = CloudOptions {
+        noise_std: if t.observation == Observation::NoisyPartial {
+            0.001
+        } else {
+            0.0
+        },
+        partial_view: t.observation == Observation::NoisyPartial,
+        ..CloudOptions::default()
+    };
+    let cloud: Vec<Vec3> = observe(mug, &mug_pose, &view, &mut rng)
         .into_iter()
-        .map(|q| mug_pose.transform_point(q))
+        .map(Vec3::from_array)
         .collect();
     let given = match t.observation {
         Observation::TruePose => Some(mug_pose),
@@ -227,17 +238,7 @@ fn run_trial(p: &Pipeline, demos: &Demos, t: &Trial, k: usize) -> Outcome {
             Some(pose(off.rotation, off.translation + shift))
         }
         Observation::Withheld => None,
-        Observation::NoisyPartial => {
-            // The camera looks from the world origin: keep the half facing it.
-            let centre = mug_pose.translation;
-            let towards = (-centre).normalize_or_zero();
-            let normal = rand_distr::Normal::new(0.0f32, 0.001).expect("σ > 0");
-            cloud.retain(|q| (*q - centre).dot(towards) > -0.005);
-            for q in &mut cloud {
-                *q += Vec3::new(rng.sample(normal), rng.sample(normal), rng.sample(normal));
-            }
-            Some(mug_pose)
-        }
+        Observation::NoisyPartial => Some(mug_pose),
     };
     let q = GoalQuery {
         rack: t.rack.clone(),
