@@ -33,6 +33,7 @@ fn bench(c: &mut Criterion) {
         k,
         seed: 3,
         skip_gdc,
+        deadline: None,
     };
     let mut g = c.benchmark_group("pipeline.plan, 1 query, 1024 points, T=50");
     g.sample_size(10);
@@ -56,14 +57,14 @@ fn bench(c: &mut Criterion) {
     let params = GdcParams::default();
     let mut g = c.benchmark_group("gdc");
     g.bench_function("1 free candidate (overlap test + C_GDC)", |b| {
-        b.iter(|| correct_and_rank(&model, black_box(&free[..1]), rack, -Vec3::Z, &params, 1).unwrap())
+        b.iter(|| correct_and_rank(&model, black_box(&free[..1]), rack, -Vec3::Z, &params, 1, None).unwrap())
     });
     g.bench_function("32 free candidates (overlap test + C_GDC)", |b| {
-        b.iter(|| correct_and_rank(&model, black_box(&free), rack, -Vec3::Z, &params, 1).unwrap())
+        b.iter(|| correct_and_rank(&model, black_box(&free), rack, -Vec3::Z, &params, 1, None).unwrap())
     });
     g.sample_size(10);
     g.bench_function("32 overlapping candidates (correction loop)", |b| {
-        b.iter(|| correct_and_rank(&model, black_box(&sunk), rack, -Vec3::Z, &params, 1).unwrap())
+        b.iter(|| correct_and_rank(&model, black_box(&sunk), rack, -Vec3::Z, &params, 1, None).unwrap())
     });
     g.finish();
 }

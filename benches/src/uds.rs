@@ -104,6 +104,7 @@ fn answer(pipeline: Option<&Pipeline>, r: UdsRequest) -> UdsResponse {
         k: r.k as usize,
         seed: r.seed,
         skip_gdc: false,
+        deadline: None,
     };
     match p.plan(std::slice::from_ref(&q)).pop() {
         Some(Ok(a)) => UdsResponse {

@@ -337,13 +337,16 @@ impl Client {
     /// Sends a wire header and cloud exactly as given, with no client-side
     /// checks, and returns the daemon's raw response. For conformance and
     /// fault tests that must reach the daemon with what a foreign client
-    /// could send; controllers use [`Client::plan`].
+    /// could send; controllers use [`Client::plan`]. A zero `listener_id`
+    /// is replaced by this client's; any other is sent as given.
     pub fn send_header(
         &self,
         mut header: RequestHeader,
         cloud: &[Point],
     ) -> Result<GoalResponse, ClientError> {
-        header.set_listener(self.listener_id);
+        if header.listener() == 0 {
+            header.set_listener(self.listener_id);
+        }
         let request = self.loan_raw(cloud.len())?.write_from_slice(cloud);
         let inflight = self.send(request, header)?;
         self.wait_response(&inflight)

@@ -324,6 +324,7 @@ impl Config {
             shell_radius: self.gdc.shell_radius,
             max_k: self.request.max_k,
             max_points: self.request.max_points,
+            inject_gdc_panic_seed: None,
         }
     }
 }

@@ -4,6 +4,8 @@
 //! (default K, the configured step count): the wire checks are in
 //! `lhgd_shared::wire`, the semantic ones in the engine's pipeline.
 
+use std::time::{Duration, Instant};
+
 use lhgd_engine::geometry::{Pose, Vec3, pose_from_array, pose_to_array};
 use lhgd_engine::pipeline::{GoalAnswer, GoalQuery, Instruction, PlanError};
 use lhgd_shared::Status;
@@ -24,9 +26,22 @@ fn pose(what: &str, a: [f32; 7]) -> Result<Pose, WireError> {
     })
 }
 
+/// The wire's absolute deadline (ns since the Unix epoch, read at `now_ns`)
+/// as an instant of the monotonic clock measured from `received`. A deadline
+/// too far ahead to represent is no deadline.
+pub fn deadline_instant(deadline_unix_ns: u64, received: Instant, now_ns: u64) -> Option<Instant> {
+    received.checked_add(Duration::from_nanos(deadline_unix_ns.saturating_sub(now_ns)))
+}
+
 /// A decoded request as an engine query (the cloud is copied out of shared
-/// memory once, into the engine's point type).
-pub fn to_query(d: &DecodedRequest<'_>, defaults: Defaults) -> Result<GoalQuery, WireError> {
+/// memory once, into the engine's point type); `received`/`now_ns` are the
+/// receipt time on the monotonic and the wall clock, for the deadline.
+pub fn to_query(
+    d: &DecodedRequest<'_>,
+    defaults: Defaults,
+    received: Instant,
+    now_ns: u64,
+) -> Result<GoalQuery, WireError> {
     if let Some(s) = d.steps
         && s != defaults.steps
     {
@@ -51,6 +66,9 @@ pub fn to_query(d: &DecodedRequest<'_>, defaults: Defaults) -> Result<GoalQuery,
         k: d.k.unwrap_or(defaults.k),
         seed: d.seed,
         skip_gdc: d.skip_gdc,
+        deadline: d
+            .deadline_unix_ns
+            .and_then(|ns| deadline_instant(ns, received, now_ns)),
     })
 }
 
@@ -116,7 +134,7 @@ mod tests {
         let h = header();
         let cloud = vec![[0.0, 0.0, 0.1]; 100];
         let d = h.decode(&cloud, limits::MAX_POINTS).unwrap();
-        let q = to_query(&d, DEFAULTS).unwrap();
+        let q = to_query(&d, DEFAULTS, Instant::now(), 0).unwrap();
         assert_eq!(q.k, 32);
         assert_eq!(q.mug_pose, None);
         assert_eq!(q.cloud.len(), 100);
@@ -124,10 +142,26 @@ mod tests {
         let mut h = header();
         h.steps = 10;
         let d = h.decode(&cloud, limits::MAX_POINTS).unwrap();
-        assert_eq!(to_query(&d, DEFAULTS).unwrap_err().status, Status::BadParameter);
+        assert_eq!(to_query(&d, DEFAULTS, Instant::now(), 0).unwrap_err().status, Status::BadParameter);
         h.steps = 50;
         let d = h.decode(&cloud, limits::MAX_POINTS).unwrap();
-        assert!(to_query(&d, DEFAULTS).is_ok());
+        assert!(to_query(&d, DEFAULTS, Instant::now(), 0).is_ok());
+    }
+
+    #[test]
+    fn deadlines_map_onto_the_monotonic_clock() {
+        let t = Instant::now();
+        assert_eq!(deadline_instant(1_500, t, 1_000), Some(t + Duration::from_nanos(500)));
+        // Already past: due at receipt.
+        assert_eq!(deadline_instant(10, t, 1_000), Some(t));
+        // Centuries ahead cannot overflow the clock; it is no deadline.
+        assert!(deadline_instant(u64::MAX, t, 0).is_none_or(|d| d > t));
+        let mut h = header();
+        h.deadline_unix_ns = 2_000_000_000;
+        let cloud = vec![[0.0, 0.0, 0.1]; 100];
+        let d = h.decode(&cloud, limits::MAX_POINTS).unwrap();
+        let q = to_query(&d, DEFAULTS, t, 1_000_000_000).unwrap();
+        assert_eq!(q.deadline, Some(t + Duration::from_secs(1)));
     }
 
     #[test]

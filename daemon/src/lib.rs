@@ -97,7 +97,7 @@ pub fn run(cli: Cli, hooks: TestHooks) -> ExitCode {
         warn!("could not set {} worker threads: {e}", c.threads);
     }
     let checked = read.and_then(|c| c.check(&cli.config));
-    let checked = match checked {
+    let mut checked = match checked {
         Ok(c) => c,
         Err(e) => {
             error!("{e}");
@@ -138,6 +138,8 @@ pub fn run(cli: Cli, hooks: TestHooks) -> ExitCode {
             "running as root: every process of this user (root) can send requests; run the daemon as the controller's user"
         );
     }
+    checked.pipeline.config.inject_gdc_panic_seed = hooks.panic_in_gdc_seed;
+    let c = &checked.config;
     let service = c.service.clone();
     let racks = c.racks.join(",");
     let (k, steps, max_batch) = (c.request.default_k, c.diffusion.steps, c.batching.max_batch);
@@ -159,14 +161,16 @@ pub fn run(cli: Cli, hooks: TestHooks) -> ExitCode {
         Ok(s) => {
             info!(
                 received = s.received,
-                answered = s.answered,
-                rejected = s.rejected,
-                busy = s.busy,
-                deadline_exceeded = s.deadline_exceeded,
-                internal = s.internal,
+                sent = s.sent_total(),
+                answered = s.sent(lhgd_shared::Status::Ok),
+                busy = s.sent(lhgd_shared::Status::Busy),
+                deadline_exceeded = s.sent(lhgd_shared::Status::DeadlineExceeded),
+                internal = s.sent(lhgd_shared::Status::Internal),
                 clients_gone = s.clients_gone,
                 batches = s.batches,
+                replanned_batches = s.replanned_batches,
                 dead_nodes_cleaned = s.dead_nodes_cleaned,
+                by_status = %s.by_status(),
                 "stopped: services removed"
             );
             ExitCode::SUCCESS

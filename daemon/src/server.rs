@@ -11,8 +11,12 @@
 //! Invariants a change must keep:
 //! - every received request gets exactly one response (answer or status),
 //!   unless its client is gone;
+//! - a request's answer depends on that request alone: a malformed,
+//!   extreme, failing or panicking batch mate never changes it (the
+//!   pipeline isolates each query per stage; a panic that escapes it makes
+//!   the daemon re-plan every query of the batch alone);
 //! - the queue never exceeds `batching.queue_bound`: beyond it, `Busy`;
-//! - a panic inside a batch answers that batch `Internal` and the loop goes on.
+//! - `Stats::sent` counts the responses actually delivered, per status.
 
 use std::collections::{HashMap, VecDeque};
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -25,7 +29,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use lhgd_engine::pipeline::{GoalQuery, Pipeline};
+use lhgd_engine::pipeline::{GoalQuery, Pipeline, PlanError};
 use lhgd_shared::Status;
 use lhgd_shared::wire::{GoalResponse, Point, RequestHeader, ServiceNames, WireError};
 use tracing::{debug, info, warn};
@@ -45,8 +49,12 @@ const REJECT_LOG_INTERVAL: Duration = Duration::from_secs(1);
 /// (it has no flag to set them).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct TestHooks {
-    /// Panic inside any batch holding a request with this seed.
+    /// Panic inside any `Pipeline::plan` call holding a request with this
+    /// seed (outside the pipeline's own per-query guards).
     pub panic_on_seed: Option<u64>,
+    /// Panic inside the GDC stage of a request with this seed (inside the
+    /// pipeline, where each query is guarded on its own).
+    pub panic_in_gdc_seed: Option<u64>,
     /// IPC-only benchmark mode: answer every decoded request with a fixed
     /// answer of K identity candidates instead of planning, to isolate the
     /// transport's cost. Never used in a served daemon.
@@ -71,19 +79,45 @@ fn iox<E: core::fmt::Debug>(what: &'static str) -> impl Fn(E) -> ServeError {
     }
 }
 
-/// Counters reported at shutdown (and used by tests through the log).
-#[derive(Debug, Clone, Copy, Default)]
+/// Counters reported in the `metrics` lines and at shutdown (tests read them
+/// from the log).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Stats {
     pub received: u64,
-    pub answered: u64,
-    pub rejected: u64,
-    pub busy: u64,
-    pub deadline_exceeded: u64,
-    pub internal: u64,
+    /// Responses delivered to their client, per status (index = wire code).
+    pub sent: [u64; Status::ALL.len()],
+    /// Requests whose client was gone before its response could be sent.
     pub clients_gone: u64,
     pub batches: u64,
+    /// Batches where a panic escaped the pipeline and every query was re-planned alone.
+    pub replanned_batches: u64,
     pub dead_nodes_cleaned: u64,
 }
+
+impl Stats {
+    /// Responses delivered with status `s`.
+    pub fn sent(&self, s: Status) -> u64 {
+        self.sent[s.code() as usize]
+    }
+
+    /// Every delivered response.
+    pub fn sent_total(&self) -> u64 {
+        self.sent.iter().sum()
+    }
+
+    /// `Ok=12 Busy=3 …`: the non-zero per-status counts, in code order.
+    pub fn by_status(&self) -> String {
+        let parts: Vec<String> = Status::ALL
+            .iter()
+            .filter(|s| self.sent(**s) > 0)
+            .map(|s| format!("{}={}", s.name(), self.sent(*s)))
+            .collect();
+        if parts.is_empty() { "none".into() } else { parts.join(" ") }
+    }
+}
+
+/// How often a `metrics` line is logged while counters change.
+const METRICS_INTERVAL: Duration = Duration::from_secs(10);
 
 /// A request waiting for its batch.
 struct Pending {
@@ -91,7 +125,6 @@ struct Pending {
     query: GoalQuery,
     request_id: u64,
     listener: u128,
-    deadline_unix_ns: Option<u64>,
     received: Instant,
 }
 
@@ -100,7 +133,7 @@ struct Reply {
     active: Active,
     request_id: u64,
     listener: u128,
-    deadline_unix_ns: Option<u64>,
+    deadline: Option<Instant>,
     received: Instant,
 }
 
@@ -113,16 +146,16 @@ impl Pending {
             query,
             request_id,
             listener,
-            deadline_unix_ns,
             received,
         } = self;
+        let deadline = query.deadline;
         (
             query,
             Reply {
                 active,
                 request_id,
                 listener,
-                deadline_unix_ns,
+                deadline,
                 received,
             },
         )
@@ -176,12 +209,42 @@ pub struct Daemon {
     queue: VecDeque<Pending>,
     rejects: RejectLog,
     pub stats: Stats,
+    /// The counters at the last `metrics` line, and when it was written.
+    metrics_logged: (Stats, Instant),
 }
 
 fn now_unix_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// A request's listener id must be 0 (wake every listener) or the id of a
+/// live listener of the `wake_clients` service: a wrong id would leave its
+/// client unwoken, finding its answer only by polling.
+fn check_listener(ports: &Ports, listener: u128) -> Result<(), WireError> {
+    if listener == 0 {
+        return Ok(());
+    }
+    let mut found = false;
+    ports.wake_clients.for_each_listener(|_, details| {
+        if details.listener_id.value() == listener {
+            found = true;
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    });
+    if found {
+        Ok(())
+    } else {
+        Err(WireError {
+            status: Status::BadParameter,
+            message: format!(
+                "listener_id {listener:#x} is no live listener of the wake_clients service: send your listener's id, or 0"
+            ),
+        })
+    }
 }
 
 fn service_name(s: &str) -> Result<ServiceName, ServeError> {
@@ -214,6 +277,7 @@ impl Daemon {
             queue: VecDeque::new(),
             rejects: RejectLog::default(),
             stats: Stats::default(),
+            metrics_logged: (Stats::default(), Instant::now()),
         }
     }
 
@@ -378,6 +442,7 @@ impl Daemon {
                     self.stats.dead_nodes_cleaned += cleaned.cleanups;
                     info!(nodes = cleaned.cleanups, "reclaimed resources of dead clients");
                 }
+                self.log_metrics(false);
             }
         }
         self.shutdown(&ports)?;
@@ -406,6 +471,29 @@ impl Daemon {
             }
         }
         Ok(())
+    }
+
+    /// One `metrics` line with every counter, at most every
+    /// [`METRICS_INTERVAL`] and only when something changed (`force`: now).
+    pub fn log_metrics(&mut self, force: bool) {
+        let (last, at) = self.metrics_logged;
+        if !force && (last == self.stats || at.elapsed() < METRICS_INTERVAL) {
+            return;
+        }
+        let s = &self.stats;
+        info!(
+            received = s.received,
+            sent = s.sent_total(),
+            answered = s.sent(Status::Ok),
+            internal = s.sent(Status::Internal),
+            clients_gone = s.clients_gone,
+            batches = s.batches,
+            replanned_batches = s.replanned_batches,
+            queued = self.queue.len(),
+            by_status = %s.by_status(),
+            "metrics"
+        );
+        self.metrics_logged = (self.stats, Instant::now());
     }
 
     /// Signal received: finish what is queued, refuse what arrives, leave.
@@ -438,25 +526,30 @@ impl Daemon {
             let received = Instant::now();
             let h = *active.user_header();
             let listener = h.listener();
-            let decoded = h
-                .decode(active.payload(), self.config.request.max_points)
-                .and_then(|d| convert::to_query(&d, self.defaults).map(|q| (q, d.deadline_unix_ns)));
-            let (query, deadline_unix_ns) = match decoded {
+            let decoded = check_listener(ports, listener)
+                .and_then(|()| h.decode(active.payload(), self.config.request.max_points))
+                .and_then(|d| convert::to_query(&d, self.defaults, received, now_unix_ns()));
+            let query = match decoded {
                 Ok(q) => q,
                 Err(WireError { status, message }) => {
-                    self.stats.rejected += 1;
                     self.rejects.log(h.request_id, status, &message);
+                    // An unknown listener id cannot be woken by id: wake every
+                    // listener for this one answer, so it still arrives at once.
+                    let wake = if status == Status::BadParameter && check_listener(ports, listener).is_err() {
+                        0
+                    } else {
+                        listener
+                    };
                     self.send(
                         ports,
                         active,
-                        listener,
+                        wake,
                         convert::error_response(h.request_id, status, &message),
                     );
                     continue;
                 }
             };
             if self.queue.len() >= self.config.batching.queue_bound {
-                self.stats.busy += 1;
                 self.rejects.log(h.request_id, Status::Busy, "queue full");
                 let msg = format!("{} requests queued (batching.queue_bound)", self.queue.len());
                 self.send(
@@ -472,7 +565,6 @@ impl Daemon {
                 query,
                 request_id: h.request_id,
                 listener,
-                deadline_unix_ns,
                 received,
             });
         }
@@ -483,7 +575,7 @@ impl Daemon {
     fn run_batch(&mut self, ports: &Ports) {
         let n = self.queue.len().min(self.config.batching.max_batch);
         let mut batch: Vec<Pending> = Vec::with_capacity(n);
-        let now_ns = now_unix_ns();
+        let now = Instant::now();
         let taken: Vec<Pending> = self.queue.drain(..n).collect();
         for p in taken {
             if !p.active.is_connected() {
@@ -492,8 +584,7 @@ impl Daemon {
                 debug!(request_id = p.request_id, "client gone before its batch; skipped");
                 continue;
             }
-            if p.deadline_unix_ns.is_some_and(|d| d <= now_ns) {
-                self.stats.deadline_exceeded += 1;
+            if p.query.deadline.is_some_and(|d| d <= now) {
                 let r = convert::error_response(
                     p.request_id,
                     Status::DeadlineExceeded,
@@ -519,39 +610,44 @@ impl Daemon {
                 r.count = q.k.min(r.candidates.len()) as u16;
                 r.timings.batch_size = size;
                 r.timings.total_us = p.received.elapsed().as_micros() as u32;
-                self.stats.answered += 1;
                 self.send(ports, p.active, p.listener, r);
             }
             return;
         }
-        let results = catch_unwind(AssertUnwindSafe(|| {
-            if let Some(seed) = faults.panic_on_seed
-                && queries.iter().any(|q| q.seed == seed)
-            {
-                panic!("injected fault: a request with seed {seed} is in this batch");
-            }
-            pipeline.plan(&queries)
-        }));
-        let results = match results {
+        let guarded = |qs: &[GoalQuery]| {
+            catch_unwind(AssertUnwindSafe(|| {
+                if let Some(seed) = faults.panic_on_seed
+                    && qs.iter().any(|q| q.seed == seed)
+                {
+                    panic!("injected fault: a request with seed {seed} is in this batch");
+                }
+                pipeline.plan(qs)
+            }))
+        };
+        let results = match guarded(&queries) {
             Ok(r) => r,
             Err(_) => {
-                self.stats.internal += size as u64;
+                // The pipeline guards each query's stages; a panic that still
+                // escaped it is a bug somewhere shared. Re-plan every query
+                // alone (the answers equal the batched ones bit for bit), so
+                // only the query that meets the bug is answered `Internal`.
+                self.stats.replanned_batches += 1;
                 warn!(
                     batch = size,
-                    "a panic aborted this batch; answering Internal and serving on"
+                    "a panic escaped the pipeline; re-planning each request of the batch alone"
                 );
-                for p in replies {
-                    let r = convert::error_response(
-                        p.request_id,
-                        Status::Internal,
-                        "internal error in the daemon (logged); the daemon serves on, retry",
-                    );
-                    self.send(ports, p.active, p.listener, r);
-                }
-                return;
+                queries
+                    .iter()
+                    .map(|q| match guarded(std::slice::from_ref(q)) {
+                        Ok(mut r) => r.pop().unwrap_or_else(|| Err(PlanError::Internal("no answer".into()))),
+                        Err(_) => Err(PlanError::Internal(
+                            "a panic inside the daemon while planning this request (logged)".into(),
+                        )),
+                    })
+                    .collect()
             }
         };
-        let done_ns = now_unix_ns();
+        let done = Instant::now();
         for ((p, q), result) in replies.into_iter().zip(&queries).zip(results) {
             let mut r = match &result {
                 Ok(a) => {
@@ -559,21 +655,20 @@ impl Daemon {
                     convert::answer_response(p.request_id, a, hooks)
                 }
                 Err(e) => {
-                    self.rejects.log(p.request_id, e.status(), &e.to_string());
+                    if e.status() == Status::Internal {
+                        warn!(request_id = p.request_id, "internal error (a bug): {e}");
+                    } else {
+                        self.rejects.log(p.request_id, e.status(), &e.to_string());
+                    }
                     convert::plan_error_response(p.request_id, e)
                 }
             };
-            if p.deadline_unix_ns.is_some_and(|d| d <= done_ns) {
-                self.stats.deadline_exceeded += 1;
+            if result.is_ok() && p.deadline.is_some_and(|d| d <= done) {
                 r = convert::error_response(
                     p.request_id,
                     Status::DeadlineExceeded,
                     "deadline passed while planning",
                 );
-            } else if result.is_ok() {
-                self.stats.answered += 1;
-            } else {
-                self.stats.rejected += 1;
             }
             let us = |d: Duration| d.as_micros().min(u32::MAX as u128) as u32;
             r.timings.queue_us = us(started.duration_since(p.received));
@@ -599,6 +694,9 @@ impl Daemon {
             self.stats.clients_gone += 1;
             debug!(request_id, "client gone before its answer: {e}");
             return;
+        }
+        if let Some(n) = self.stats.sent.get_mut(response.status as usize) {
+            *n += 1;
         }
         drop(active);
         if listener == 0 {

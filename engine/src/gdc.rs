@@ -18,6 +18,8 @@
 //! RNG stream derived from the request seed, so results do not depend on the
 //! thread count.
 
+use std::time::Instant;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -182,7 +184,18 @@ fn candidate_rng(seed: u64, index: usize) -> ChaCha8Rng {
     r
 }
 
-/// Correct one candidate (rack frame).
+/// Why a GDC correction stopped without an answer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GdcError {
+    #[error(transparent)]
+    Schedule(#[from] ScheduleError),
+    /// The request's deadline passed between two iterations.
+    #[error("deadline passed during the GDC correction")]
+    DeadlineExceeded,
+}
+
+/// Correct one candidate (rack frame). `deadline` is checked before every
+/// iteration, so a request past it stops costing CPU.
 pub fn correct(
     model: &MugModel,
     predicted: &Pose,
@@ -190,12 +203,16 @@ pub fn correct(
     params: &GdcParams,
     renoise: &TranslationRenoise,
     rng: &mut ChaCha8Rng,
-) -> Result<(Pose, bool, usize), ScheduleError> {
+    deadline: Option<Instant>,
+) -> Result<(Pose, bool, usize), GdcError> {
     if !model.overlaps(predicted, rack, params.tolerance) {
         return Ok((*predicted, false, 0));
     }
     let mut current = *predicted;
     for it in 1..=params.max_iters {
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Err(GdcError::DeadlineExceeded);
+        }
         if params.proposals <= 1 {
             current = renoise.renoise_pose(predicted, params.t_c, rng)?;
         } else {
@@ -225,14 +242,15 @@ pub fn correct_and_rank(
     down: Vec3,
     params: &GdcParams,
     seed: u64,
-) -> Result<Vec<Scored>, ScheduleError> {
+    deadline: Option<Instant>,
+) -> Result<Vec<Scored>, GdcError> {
     let renoise = TranslationRenoise::new(params.beta_start)?;
     let mut scored: Vec<Scored> = candidates
         .par_iter()
         .enumerate()
         .map(|(index, p)| {
             let mut rng = candidate_rng(seed, index);
-            let (pose, overlap, iterations) = correct(model, p, rack, params, &renoise, &mut rng)?;
+            let (pose, overlap, iterations) = correct(model, p, rack, params, &renoise, &mut rng, deadline)?;
             Ok(Scored {
                 index,
                 pose,
@@ -241,7 +259,7 @@ pub fn correct_and_rank(
                 c_gdc: c_gdc(model, &pose, rack, down, params),
             })
         })
-        .collect::<Result<_, ScheduleError>>()?;
+        .collect::<Result<_, GdcError>>()?;
     rank(&mut scored);
     Ok(scored)
 }
@@ -300,7 +318,7 @@ mod tests {
         let (mug, rack) = fixture();
         let model = MugModel::known(&mug);
         let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
-        let out = correct_and_rank(&model, &[hung], &rack, -Vec3::Z, &GdcParams::default(), 1).unwrap();
+        let out = correct_and_rank(&model, &[hung], &rack, -Vec3::Z, &GdcParams::default(), 1, None).unwrap();
         assert_eq!((out[0].iterations, out[0].overlap), (0, false));
         assert_eq!(out[0].pose, hung);
     }
@@ -323,7 +341,7 @@ mod tests {
                 proposals,
                 ..GdcParams::default()
             };
-            let out = correct_and_rank(&model, &[sunk], &rack, -Vec3::Z, &params, 3).unwrap();
+            let out = correct_and_rank(&model, &[sunk], &rack, -Vec3::Z, &params, 3, None).unwrap();
             let s = out[0];
             assert!(!s.overlap && s.iterations >= 1, "P={proposals}: {s:?}");
             assert_eq!(s.pose.rotation, sunk.rotation, "rotation untouched");
@@ -372,7 +390,7 @@ mod tests {
             }
         }
         assert!(model.overlaps(&into, &rack, 0.0005), "starts in the post");
-        let out = correct_and_rank(&model, &[into], &rack, -Vec3::Z, &GdcParams::default(), 8).unwrap();
+        let out = correct_and_rank(&model, &[into], &rack, -Vec3::Z, &GdcParams::default(), 8, None).unwrap();
         assert!(!out[0].overlap && out[0].iterations <= 100, "{:?}", out[0]);
         assert!(!crate::scene::success::overlaps(
             &mug,
@@ -426,7 +444,7 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap()
-                .install(|| correct_and_rank(&model, &cands, &rack, -Vec3::Z, &params, 5).unwrap())
+                .install(|| correct_and_rank(&model, &cands, &rack, -Vec3::Z, &params, 5, None).unwrap())
         };
         let (a, b) = (run(1), run(2));
         assert_eq!(a, b);
@@ -452,7 +470,7 @@ mod tests {
         let sunk = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, 0.006)), &hung);
         assert!(shell.overlaps(&sunk, &rack, 0.0005));
         assert!(shell.penetration(&sunk, &rack) > 0.0005);
-        let out = correct_and_rank(&shell, &[sunk], &rack, -Vec3::Z, &GdcParams::default(), 2).unwrap();
+        let out = correct_and_rank(&shell, &[sunk], &rack, -Vec3::Z, &GdcParams::default(), 2, None).unwrap();
         assert!(!out[0].overlap, "{:?}", out[0]);
         assert!(c_gdc(&shell, &hung, &rack, -Vec3::Z, &GdcParams::default()) > 0.0);
     }

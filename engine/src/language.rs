@@ -260,19 +260,20 @@ impl EmbeddingTable {
         if v.iter().any(|x| !x.is_finite()) {
             return Err(LanguageError::BadEmbedding("non-finite value".into()));
         }
-        let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        // In f64: a caller's 1e38 entries must not overflow into a NaN
+        // cosine, which `total_cmp` would rank above every real one.
+        let norm = v.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>().sqrt();
         let (best, cos) = self
             .entries
             .iter()
             .map(|e| {
-                (
-                    e,
-                    e.embedding.iter().zip(v).map(|(a, b)| a * b).sum::<f32>() / norm.max(1e-12),
-                )
+                let dot: f64 = e.embedding.iter().zip(v).map(|(&a, &b)| f64::from(a) * f64::from(b)).sum();
+                (e, (dot / norm.max(1e-12)) as f32)
             })
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .ok_or_else(|| LanguageError::BadEmbedding("empty table".into()))?;
-        if cos < EMBEDDING_MIN_COSINE {
+        // Written so that a NaN cosine is rejected too.
+        if cos.is_nan() || cos < EMBEDDING_MIN_COSINE {
             return Err(LanguageError::BadEmbedding(format!(
                 "nearest known instruction is \"{}\" at cosine {cos:.3} < {EMBEDDING_MIN_COSINE}: outside what the model has seen",
                 best.sentence

@@ -8,17 +8,19 @@
 //! goal poses and ΔT in the world frame, with per-stage timings.
 
 use std::collections::HashMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::prelude::Device;
 use lhgd_shared::{Status, limits};
 
-use crate::gdc::{GdcParams, MugModel, Scored, correct_and_rank, score_only};
-use crate::geometry::{Pose, Real, Vec3, compose, inverse};
+use crate::gdc::{GdcError, GdcParams, MugModel, Scored, correct_and_rank, score_only};
+use crate::geometry::{Pose, Real, Vec3, compose, inverse, pose_to_array};
 use crate::language::{EmbeddingTable, LanguageError, ground};
 use crate::model::{self, ModelError, Sampler};
 use crate::scene::{AssetLibrary, SceneError};
+use crate::schedule::hybrid::DiffusionError;
 
 /// What the pipeline is built from (the daemon maps its TOML onto this).
 #[derive(Debug, Clone)]
@@ -36,6 +38,9 @@ pub struct PipelineConfig {
     pub shell_radius: Real,
     pub max_k: usize,
     pub max_points: usize,
+    /// Test hook: panic inside the GDC stage of any query with this seed, to
+    /// prove a panic stays that query's own. No config file or flag sets it.
+    pub inject_gdc_panic_seed: Option<u64>,
 }
 
 impl PipelineConfig {
@@ -52,6 +57,7 @@ impl PipelineConfig {
             shell_radius: 0.003,
             max_k: limits::MAX_K,
             max_points: limits::MAX_POINTS,
+            inject_gdc_panic_seed: None,
         }
     }
 }
@@ -80,6 +86,10 @@ pub struct GoalQuery {
     pub seed: u64,
     /// Return the raw samples, scored but not corrected.
     pub skip_gdc: bool,
+    /// Past this instant the query stops costing CPU: it is checked before
+    /// the diffusion, after it, and between GDC iterations, and answered
+    /// [`PlanError::DeadlineExceeded`]. `None` = no deadline.
+    pub deadline: Option<Instant>,
 }
 
 /// One ranked answer candidate.
@@ -134,6 +144,14 @@ pub enum PlanError {
     Language(#[from] LanguageError),
     #[error("{0}")]
     BadParameter(String),
+    #[error("{0}")]
+    OutOfWorkspace(String),
+    #[error("no mug pose given and none could be estimated from the cloud: {0}; send the mug pose, or a cloud that shows the handle")]
+    PoseNotEstimable(String),
+    #[error("{0}; the request fails the same way every time: check its cloud and poses (units: metres)")]
+    Unplannable(String),
+    #[error("deadline passed {0}")]
+    DeadlineExceeded(&'static str),
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -151,6 +169,10 @@ impl PlanError {
             PlanError::Language(LanguageError::HookNotOnRack { .. }) => Status::HookNotOnRack,
             PlanError::Language(LanguageError::BadEmbedding(_)) => Status::BadEmbedding,
             PlanError::BadParameter(_) => Status::BadParameter,
+            PlanError::OutOfWorkspace(_) => Status::OutOfWorkspace,
+            PlanError::PoseNotEstimable(_) => Status::PoseNotEstimable,
+            PlanError::Unplannable(_) => Status::Unplannable,
+            PlanError::DeadlineExceeded(_) => Status::DeadlineExceeded,
             PlanError::Internal(_) => Status::Internal,
         }
     }
@@ -225,6 +247,20 @@ impl Pipeline {
             .iter()
             .map(|id| assets.rack(id))
             .collect::<Result<Vec<_>, _>>()?;
+        // Every label grounding can return must have its embedding, so that
+        // no request can meet a missing one (checked once, here).
+        for label in rack_refs
+            .iter()
+            .flat_map(|r| r.hooks.iter().map(|h| h.label.as_str()))
+            .chain([crate::language::ARBITRARY])
+        {
+            if table.get(label).is_none() {
+                return Err(LoadError::Config(format!(
+                    "the instruction table {} has no embedding for the hook label `{label}`",
+                    config.assets.join("weights/language.json").display()
+                )));
+            }
+        }
         let sampler = Sampler::new(trained, net, &rack_refs, device)?;
         let known_ids: Vec<String> = if config.known_mugs == ["*"] {
             assets.mugs.iter().map(|m| m.meta.id.clone()).collect()
@@ -275,6 +311,17 @@ impl Pipeline {
             return Err(PlanError::NonFinite(format!("cloud point {i}")));
         }
         check_pose("rack_pose", &q.rack_pose)?;
+        if let Some(p) = &q.mug_pose {
+            check_pose("mug_pose", p)?;
+        }
+        // The wire's workspace bound, for in-process callers too: beyond it
+        // the network's numbers overflow.
+        lhgd_shared::wire::check_workspace(
+            q.cloud.iter().map(|p| p.to_array()),
+            &pose_to_array(&q.rack_pose),
+            q.mug_pose.map(|p| pose_to_array(&p)).as_ref(),
+        )
+        .map_err(|e| PlanError::OutOfWorkspace(e.message))?;
         let rack = self
             .racks
             .iter()
@@ -310,9 +357,8 @@ impl Pipeline {
         // The mug's current pose: given, or estimated from the cloud (DESIGN §3).
         let mug_pose = match q.mug_pose {
             Some(p) => p,
-            None => crate::estimate::estimate_mug_pose(&q.cloud).map_err(|e| {
-                PlanError::BadParameter(format!("no mug pose given and none could be estimated: {e}"))
-            })?,
+            None => crate::estimate::estimate_mug_pose(&q.cloud)
+                .map_err(|e| PlanError::PoseNotEstimable(e.to_string()))?,
         };
         check_pose("mug_pose", &mug_pose)?;
         let inv = inverse(&mug_pose);
@@ -326,76 +372,119 @@ impl Pipeline {
     }
 
     /// Plan every query; one answer (or error) per query, in order.
+    ///
+    /// Isolation: a query's answer depends on that query alone. Each query
+    /// is checked after every stage — validation, encoding (finite context
+    /// tokens), diffusion (finite rows), GDC (no panic, finite poses) — and
+    /// its deadline before the diffusion, after it and between GDC
+    /// iterations; a query that fails is answered alone, and its batch mates
+    /// get bit for bit the answer they would get planned alone.
     pub fn plan(&self, queries: &[GoalQuery]) -> Vec<Result<GoalAnswer, PlanError>> {
         let t0 = Instant::now();
-        let checked: Vec<Result<Valid, PlanError>> = queries.iter().map(|q| self.validate(q)).collect();
+        let n = queries.len();
+        let mut results: Vec<Option<Result<GoalAnswer, PlanError>>> = vec![None; n];
+        let checked: Vec<Option<Valid>> = queries
+            .iter()
+            .zip(&mut results)
+            .map(|(q, r)| {
+                self.validate(q)
+                    .map_err(|e| *r = Some(Err(e)))
+                    .ok()
+            })
+            .collect();
         let validate_us = t0.elapsed().as_micros() as u64;
-        // Encode the valid ones.
         let t1 = Instant::now();
         let mut prepared = Vec::new();
-        let mut slot: Vec<Option<usize>> = Vec::with_capacity(queries.len());
-        let mut results: Vec<Option<Result<GoalAnswer, PlanError>>> = vec![None; queries.len()];
-        for (i, (q, c)) in queries.iter().zip(&checked).enumerate() {
-            match c {
-                Ok(v) => {
-                    let emb = self
-                        .table
-                        .get(&v.label)
-                        .expect("grounded labels are in the table");
-                    match self.sampler.prepare(&v.local, &q.rack, emb, q.k, q.seed) {
-                        Ok(p) => {
-                            slot.push(Some(prepared.len()));
-                            prepared.push(p);
-                        }
-                        Err(e) => {
-                            slot.push(None);
-                            results[i] = Some(Err(model_error(e)));
-                        }
-                    }
+        let mut slot: Vec<Option<usize>> = vec![None; n];
+        for (i, (q, v)) in queries.iter().zip(&checked).enumerate() {
+            let Some(v) = v else { continue };
+            if expired(q) {
+                results[i] = Some(Err(PlanError::DeadlineExceeded("before the diffusion")));
+                continue;
+            }
+            // Grounding only returns labels of the rack's hooks, and load
+            // checks that each has an embedding; a miss is a bug of this query.
+            let Some(emb) = self.table.get(&v.label) else {
+                results[i] = Some(Err(PlanError::Internal(format!(
+                    "grounded label `{}` has no embedding",
+                    v.label
+                ))));
+                continue;
+            };
+            match self.sampler.prepare(&v.local, &q.rack, emb, q.k, q.seed) {
+                Ok(p) => {
+                    slot[i] = Some(prepared.len());
+                    prepared.push(p);
                 }
-                Err(e) => {
-                    slot.push(None);
-                    results[i] = Some(Err(e.clone()));
-                }
+                Err(e) => results[i] = Some(Err(model_error(e))),
             }
         }
         let encode_us = t1.elapsed().as_micros() as u64;
         let t2 = Instant::now();
-        let sampled = match self.sampler.sample(&prepared) {
-            Ok(s) => s,
-            Err(e) => {
-                let err = model_error(e);
-                return results
-                    .into_iter()
-                    .map(|r| r.unwrap_or_else(|| Err(err.clone())))
-                    .collect();
-            }
+        let mut sampled: Vec<Option<Result<Vec<Pose>, ModelError>>> = match self.sampler.sample(&prepared) {
+            Ok(s) => s.into_iter().map(Some).collect(),
+            // A failure of the shared batch (a bug): sample each query alone,
+            // so that it stays the failing query's own.
+            Err(e) if prepared.len() <= 1 => vec![Some(Err(e))],
+            Err(_) => prepared
+                .iter()
+                .map(|p| {
+                    Some(
+                        self.sampler
+                            .sample(std::slice::from_ref(p))
+                            .and_then(|mut v| v.pop().unwrap_or(Ok(Vec::new()))),
+                    )
+                })
+                .collect(),
         };
         let diffusion_us = t2.elapsed().as_micros() as u64;
         for (i, q) in queries.iter().enumerate() {
-            let (Some(s), Ok(v)) = (slot[i], &checked[i]) else {
+            let (Some(s), Some(v)) = (slot[i], &checked[i]) else {
                 continue;
             };
+            let poses = match sampled[s].take() {
+                Some(Ok(p)) => p,
+                Some(Err(e)) => {
+                    results[i] = Some(Err(model_error(e)));
+                    continue;
+                }
+                None => continue,
+            };
+            if expired(q) {
+                results[i] = Some(Err(PlanError::DeadlineExceeded("after the diffusion")));
+                continue;
+            }
             let t3 = Instant::now();
-            let answer = self.finish(q, v, &sampled[s]).map(|mut a| {
-                a.timings = Timings {
-                    validate_us,
-                    encode_us,
-                    diffusion_us,
-                    gdc_us: t3.elapsed().as_micros() as u64,
-                    total_us: t0.elapsed().as_micros() as u64,
-                };
-                a
-            });
+            // A panic here is a bug; it answers this query `Internal` and no other.
+            let answer = catch_unwind(AssertUnwindSafe(|| self.finish(q, v, &poses)))
+                .unwrap_or_else(|panic| {
+                    Err(PlanError::Internal(format!(
+                        "panic in this request's GDC: {}",
+                        panic_message(panic.as_ref())
+                    )))
+                })
+                .map(|mut a| {
+                    a.timings = Timings {
+                        validate_us,
+                        encode_us,
+                        diffusion_us,
+                        gdc_us: t3.elapsed().as_micros() as u64,
+                        total_us: t0.elapsed().as_micros() as u64,
+                    };
+                    a
+                });
             results[i] = Some(answer);
         }
         results
             .into_iter()
-            .map(|r| r.expect("every query answered"))
+            .map(|r| r.unwrap_or_else(|| Err(PlanError::Internal("no answer was produced".into()))))
             .collect()
     }
 
     fn finish(&self, q: &GoalQuery, v: &Valid, poses: &[Pose]) -> Result<GoalAnswer, PlanError> {
+        if self.config.inject_gdc_panic_seed == Some(q.seed) {
+            panic!("injected fault: GDC of the request with seed {}", q.seed);
+        }
         let rack = self
             .assets
             .rack(&self.racks[v.rack])
@@ -412,42 +501,51 @@ impl Pipeline {
         let scored: Vec<Scored> = if q.skip_gdc {
             score_only(model, poses, rack, down, &self.config.gdc)
         } else {
-            correct_and_rank(model, poses, rack, down, &self.config.gdc, q.seed)
-                .map_err(|e| PlanError::Internal(e.to_string()))?
+            correct_and_rank(model, poses, rack, down, &self.config.gdc, q.seed, q.deadline).map_err(
+                |e| match e {
+                    GdcError::DeadlineExceeded => PlanError::DeadlineExceeded("during the GDC correction"),
+                    GdcError::Schedule(e) => PlanError::Internal(e.to_string()),
+                },
+            )?
         };
         let to_mug = inverse(&v.mug_pose);
         // The handle's location in the mug frame decides which hook a pose uses.
         let handle = self.handle_point(q, &v.local);
-        let candidates = scored
-            .iter()
-            .map(|s| {
-                let goal = compose(&q.rack_pose, &s.pose);
-                let at = s.pose.transform_point(handle);
-                let hook = rack
-                    .hooks
-                    .iter()
-                    .enumerate()
-                    .map(|(i, h)| {
-                        (
-                            i,
-                            h.centreline
-                                .iter()
-                                .map(|c| c.distance(at))
-                                .fold(Real::INFINITY, Real::min),
-                        )
-                    })
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .map_or(0, |(i, _)| i);
-                Candidate {
-                    goal,
-                    delta: compose(&goal, &to_mug),
-                    c_gdc: s.c_gdc,
-                    overlap: s.overlap,
-                    iterations: s.iterations,
-                    hook,
-                }
-            })
-            .collect();
+        let mut candidates = Vec::with_capacity(scored.len());
+        for s in &scored {
+            let goal = compose(&q.rack_pose, &s.pose);
+            let delta = compose(&goal, &to_mug);
+            let finite = |p: &Pose| p.translation.is_finite() && p.rotation.is_finite();
+            if !(finite(&goal) && finite(&delta) && s.c_gdc.is_finite()) {
+                return Err(PlanError::Unplannable(
+                    "a corrected goal pose is not finite".into(),
+                ));
+            }
+            let at = s.pose.transform_point(handle);
+            let hook = rack
+                .hooks
+                .iter()
+                .enumerate()
+                .map(|(i, h)| {
+                    (
+                        i,
+                        h.centreline
+                            .iter()
+                            .map(|c| c.distance(at))
+                            .fold(Real::INFINITY, Real::min),
+                    )
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or(0, |(i, _)| i);
+            candidates.push(Candidate {
+                goal,
+                delta,
+                c_gdc: s.c_gdc,
+                overlap: s.overlap,
+                iterations: s.iterations,
+                hook,
+            });
+        }
         Ok(GoalAnswer {
             candidates,
             hook: v.hook.clone(),
@@ -473,8 +571,25 @@ impl Pipeline {
     }
 }
 
+/// Whether the query's deadline has passed.
+fn expired(q: &GoalQuery) -> bool {
+    q.deadline.is_some_and(|d| Instant::now() >= d)
+}
+
+/// The text of a caught panic.
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".into())
+}
+
 fn model_error(e: ModelError) -> PlanError {
     match e {
+        ModelError::NonFiniteOutput { .. } | ModelError::Diffusion(DiffusionError::NonFinite { .. }) => {
+            PlanError::Unplannable(e.to_string())
+        }
         ModelError::TooFewPoints { found, min } => PlanError::TooFewPoints { found, min },
         ModelError::NonFinite(i) => PlanError::NonFinite(format!("cloud point {i}")),
         ModelError::EmbeddingSize { found, expected } => PlanError::Language(LanguageError::BadEmbedding(

@@ -28,12 +28,16 @@ MAX_K = 64
 ANY_HOOK = 255
 FLAG_MUG_POSE_KNOWN = 1 << 0
 FLAG_KNOWN_MUG = 1 << 1
+FLAG_SKIP_GDC = 1 << 2
+FLAG_EMBEDDING = 1 << 3
 
 STATUS = [
     "Ok", "VersionMismatch", "TooLarge", "TooFewPoints", "NonFinite", "NotUnitQuaternion",
     "UnknownRack", "UnknownMug", "UngroundedInstruction", "HookNotOnRack", "BadEmbedding",
     "BadParameter", "DeadlineExceeded", "Busy", "ShuttingDown", "Internal",
+    "OutOfWorkspace", "PoseNotEstimable", "Unplannable",
 ]
+RETRY = {"Busy", "DeadlineExceeded", "ShuttingDown"}  # docs/WIRE.md "retry?" column
 
 
 class Point(ctypes.c_float * 3):
@@ -147,6 +151,78 @@ def mug_cloud(mug_id: str, n: int, yaw: float, at, seed: int) -> np.ndarray:
     return (local @ rot.T + np.asarray(at, np.float32)).astype(np.float32)
 
 
+class Connection:
+    """The three services of docs/WIRE.md, opened (never created) as a client."""
+
+    def __init__(self, service: str, max_points: int):
+        iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+        self.node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+        try:
+            requests = (
+                self.node.service_builder(iox2.ServiceName.new(service))
+                .request_response(iox2.Slice[Point], GoalResponse)
+                .request_header(RequestHeader)
+                .open()
+            )
+            self.wake_daemon = (self.node.service_builder(iox2.ServiceName.new(service + "/wake_daemon"))
+                                .event().open().notifier_builder().create())
+            self.answers = (self.node.service_builder(iox2.ServiceName.new(service + "/wake_clients"))
+                            .event().open().listener_builder().create())
+        except iox2.RequestResponseOpenError as e:
+            sys.exit(f"no lhgd-daemon serves `{service}` ({e}): start it with "
+                     "`lhgd-daemon --config configs/rack.toml`")
+        # A port's default slice length is 1: size it for the largest cloud.
+        self.client = (requests.client_builder().initial_max_slice_len(max_points)
+                       .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo).create())
+        self.listener_id = self.answers.id.value
+
+    def exchange(self, cloud: np.ndarray, fill, timeout: float):
+        """Loan, let `fill(header)` write the header, copy the cloud, send,
+        wake the daemon, wait for the answer with our request id."""
+        n = len(cloud)
+        request = self.client.loan_slice_uninit(n)
+        h = request.user_header().contents
+        ctypes.memset(ctypes.addressof(h), 0, ctypes.sizeof(h))
+        h.version = WIRE_VERSION
+        h.listener_id[0] = self.listener_id & (2**64 - 1)
+        h.listener_id[1] = self.listener_id >> 64
+        fill(h)
+        h_id = h.request_id
+        if n:
+            # Write the cloud straight into the shared-memory payload (no per-float calls).
+            view = np.ctypeslib.as_array((ctypes.c_float * (3 * n)).from_address(request.payload_ptr))
+            view[:] = np.asarray(cloud, np.float32).reshape(-1)
+        start = time.perf_counter()
+        pending = request.assume_init().send()
+        self.wake_daemon.notify()
+        response = None
+        while response is None:
+            left = timeout - (time.perf_counter() - start)
+            if left <= 0:
+                pending.delete()
+                return None, (time.perf_counter() - start) * 1e3
+            # Wake-ups can be another client's: receive, and wait again if nothing came.
+            self.answers.timed_wait(iox2.Duration.from_secs_f64(min(left, 0.1)))
+            response = pending.receive()
+            if response is not None and GoalResponse.from_buffer_copy(
+                    response.payload().contents).request_id != h_id:
+                response.delete()  # a stale answer for a dead client's slot
+                response = None
+        rtt_ms = (time.perf_counter() - start) * 1e3
+        r = GoalResponse.from_buffer_copy(response.payload().contents)
+        response.delete()
+        pending.delete()
+        return r, rtt_ms
+
+
+def status_name(r: GoalResponse) -> str:
+    return STATUS[r.status] if r.status < len(STATUS) else f"code {r.status}"
+
+
+def message(r: GoalResponse) -> str:
+    return bytes(r.message[:r.message_len]).decode(errors="replace")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--service", default="lhgd/goal_pose")
@@ -158,72 +234,31 @@ def main() -> None:
     p.add_argument("--k", type=int, default=8)
     p.add_argument("--timeout", type=float, default=5.0, help="seconds")
     args = p.parse_args()
-
-    iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
-    node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
-    try:
-        service = (
-            node.service_builder(iox2.ServiceName.new(args.service))
-            .request_response(iox2.Slice[Point], GoalResponse)
-            .request_header(RequestHeader)
-            .open()
-        )
-        wake_daemon = (node.service_builder(iox2.ServiceName.new(args.service + "/wake_daemon"))
-                       .event().open().notifier_builder().create())
-        answers = (node.service_builder(iox2.ServiceName.new(args.service + "/wake_clients"))
-                   .event().open().listener_builder().create())
-    except iox2.RequestResponseOpenError as e:
-        sys.exit(f"no lhgd-daemon serves `{args.service}` ({e}): start it with "
-                 "`lhgd-daemon --config configs/rack.toml`")
-    client = (service.client_builder().initial_max_slice_len(args.points)
-              .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo).create())
-    listener_id = answers.id.value
+    conn = Connection(args.service, args.points)
 
     for cycle in range(args.cycles):
         yaw, at = 0.3 * cycle, [0.30 + 0.01 * cycle, -0.15, 0.0]
         cloud = mug_cloud(args.mug, args.points, yaw, at, seed=cycle + 1)
-        request = client.loan_slice_uninit(args.points)
-        h = request.user_header().contents
-        ctypes.memset(ctypes.addressof(h), 0, ctypes.sizeof(h))
-        h.version = WIRE_VERSION
-        h.flags = FLAG_MUG_POSE_KNOWN | FLAG_KNOWN_MUG
-        h.k = args.k
-        h_id = (os.getpid() << 32) | cycle
-        h.request_id = h_id
-        h.seed = cycle
-        h.deadline_unix_ns = time.time_ns() + int(args.timeout * 1e9)
-        h.listener_id[0] = listener_id & (2**64 - 1)
-        h.listener_id[1] = listener_id >> 64
-        h.rack_pose[:] = [0.55, 0.05, 0.0, 1.0, 0.0, 0.0, 0.0]
-        h.mug_pose[:] = [*at, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
-        h.rack_len = put_bytes(h.rack, args.rack)
-        h.mug_len = put_bytes(h.mug, args.mug)
-        h.instruction_len = put_bytes(h.instruction, args.instruction)
-        # Write the cloud straight into the shared-memory payload (no per-float calls).
-        view = np.ctypeslib.as_array((ctypes.c_float * (3 * args.points)).from_address(request.payload_ptr))
-        view[:] = cloud.reshape(-1)
-        start = time.perf_counter()
-        pending = request.assume_init().send()
-        wake_daemon.notify()
 
-        response = None
-        while response is None:
-            left = args.timeout - (time.perf_counter() - start)
-            if left <= 0:
-                sys.exit(f"cycle {cycle}: no answer within {args.timeout} s")
-            answers.timed_wait(iox2.Duration.from_secs_f64(min(left, 0.1)))
-            response = pending.receive()
-            if response is not None and GoalResponse.from_buffer_copy(
-                    response.payload().contents).request_id != h_id:
-                response.delete()  # a stale answer for a dead client's slot
-                response = None
-        rtt_ms = (time.perf_counter() - start) * 1e3
-        r = GoalResponse.from_buffer_copy(response.payload().contents)
-        response.delete()
-        pending.delete()
-        status = STATUS[r.status] if r.status < len(STATUS) else f"code {r.status}"
+        def fill(h):
+            h.flags = FLAG_MUG_POSE_KNOWN | FLAG_KNOWN_MUG
+            h.k = args.k
+            h.request_id = (os.getpid() << 32) | cycle
+            h.seed = cycle
+            h.deadline_unix_ns = time.time_ns() + int(args.timeout * 1e9)
+            h.rack_pose[:] = [0.55, 0.05, 0.0, 1.0, 0.0, 0.0, 0.0]
+            h.mug_pose[:] = [*at, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+            h.rack_len = put_bytes(h.rack, args.rack)
+            h.mug_len = put_bytes(h.mug, args.mug)
+            h.instruction_len = put_bytes(h.instruction, args.instruction)
+
+        r, rtt_ms = conn.exchange(cloud, fill, args.timeout)
+        if r is None:
+            sys.exit(f"cycle {cycle}: no answer within {args.timeout} s")
+        status = status_name(r)
         if status != "Ok":
-            sys.exit(f"cycle {cycle}: {status}: {bytes(r.message[:r.message_len]).decode(errors='replace')}")
+            retry = "retry later" if status in RETRY else "do not retry"
+            sys.exit(f"cycle {cycle}: {status} ({retry}): {message(r)}")
         label = bytes(r.hook_label).rstrip(b"\0").decode() or "any"
         t = r.timings
         print(f"cycle {cycle}: {r.count} candidates, hook {label}, round trip {rtt_ms:.1f} ms "

@@ -31,6 +31,14 @@ pub mod limits {
     pub const MAX_INSTRUCTION_BYTES: usize = 256;
     /// Longest rack or mug id in bytes.
     pub const MAX_ID_BYTES: usize = 32;
+    /// Workspace bound: no point or pose translation may lie farther than
+    /// this from the world origin, in any coordinate (metres). A robot cell is
+    /// metres across; beyond this the numbers are a unit or frame bug.
+    pub const MAX_COORDINATE_M: f32 = 100.0;
+    /// The cloud must fit in an axis-aligned box of this side (metres), and,
+    /// with a known mug pose, lie within this distance of the mug frame's
+    /// origin: a mug is ~0.1 m, so anything larger is not one mug.
+    pub const MAX_CLOUD_EXTENT_M: f32 = 1.0;
 }
 
 /// Outcome of a request. Every error a user can cause has its own code, so a
@@ -64,12 +72,21 @@ pub enum Status {
     Busy = 13,
     /// The daemon is shutting down.
     ShuttingDown = 14,
-    /// A bug inside the daemon; the batch was abandoned, the daemon lives on.
+    /// A bug inside the daemon, confined to this request; the daemon and the
+    /// request's batch mates serve on.
     Internal = 15,
+    /// A coordinate or the cloud's size is outside the workspace bound
+    /// ([`limits::MAX_COORDINATE_M`], [`limits::MAX_CLOUD_EXTENT_M`]).
+    OutOfWorkspace = 16,
+    /// No mug pose was given and none could be estimated from the cloud.
+    PoseNotEstimable = 17,
+    /// The request's own numbers made the model or the correction produce
+    /// non-finite values; it fails the same way every time.
+    Unplannable = 18,
 }
 
 impl Status {
-    pub const ALL: [Status; 16] = [
+    pub const ALL: [Status; 19] = [
         Status::Ok,
         Status::VersionMismatch,
         Status::TooLarge,
@@ -86,6 +103,9 @@ impl Status {
         Status::Busy,
         Status::ShuttingDown,
         Status::Internal,
+        Status::OutOfWorkspace,
+        Status::PoseNotEstimable,
+        Status::Unplannable,
     ];
 
     /// The code on the wire.
@@ -112,20 +132,47 @@ impl Status {
             Status::UngroundedInstruction => "the instruction cannot be grounded",
             Status::HookNotOnRack => "the instruction names a hook this rack does not have",
             Status::BadEmbedding => "the instruction embedding is malformed or out of distribution",
-            Status::BadParameter => "K or steps out of range",
+            Status::BadParameter => "a parameter is out of range (K, steps, flags, ids, listener id)",
             Status::DeadlineExceeded => "deadline exceeded",
             Status::Busy => "request queue full, retry later",
             Status::ShuttingDown => "daemon shutting down",
-            Status::Internal => "internal error in the daemon",
+            Status::Internal => "internal error in the daemon (a bug; reported in its log)",
+            Status::OutOfWorkspace => "a coordinate or the cloud's extent is outside the workspace bound",
+            Status::PoseNotEstimable => "no mug pose given and none could be estimated from the cloud",
+            Status::Unplannable => "the request's numbers make the model produce non-finite values",
         }
     }
 
-    /// Whether retrying the same request can succeed.
+    /// Whether retrying the same request can succeed. Only load, time and
+    /// lifecycle statuses are; `Internal` is a bug, and the same request is
+    /// likely to meet it again (gRPC's INTERNAL is not retried either).
     pub fn is_transient(self) -> bool {
-        matches!(
-            self,
-            Status::Busy | Status::DeadlineExceeded | Status::ShuttingDown | Status::Internal
-        )
+        matches!(self, Status::Busy | Status::DeadlineExceeded | Status::ShuttingDown)
+    }
+
+    /// The name as written in docs/WIRE.md (the variant's name).
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "Ok",
+            Status::VersionMismatch => "VersionMismatch",
+            Status::TooLarge => "TooLarge",
+            Status::TooFewPoints => "TooFewPoints",
+            Status::NonFinite => "NonFinite",
+            Status::NotUnitQuaternion => "NotUnitQuaternion",
+            Status::UnknownRack => "UnknownRack",
+            Status::UnknownMug => "UnknownMug",
+            Status::UngroundedInstruction => "UngroundedInstruction",
+            Status::HookNotOnRack => "HookNotOnRack",
+            Status::BadEmbedding => "BadEmbedding",
+            Status::BadParameter => "BadParameter",
+            Status::DeadlineExceeded => "DeadlineExceeded",
+            Status::Busy => "Busy",
+            Status::ShuttingDown => "ShuttingDown",
+            Status::Internal => "Internal",
+            Status::OutOfWorkspace => "OutOfWorkspace",
+            Status::PoseNotEstimable => "PoseNotEstimable",
+            Status::Unplannable => "Unplannable",
+        }
     }
 }
 
@@ -148,5 +195,14 @@ mod tests {
         assert!(Status::Busy.is_transient());
         assert!(!Status::UngroundedInstruction.is_transient());
         assert!(!Status::NonFinite.is_transient());
+        assert!(!Status::Internal.is_transient());
+        assert!(!Status::Unplannable.is_transient());
+    }
+
+    #[test]
+    fn names_are_the_variant_names() {
+        for s in Status::ALL {
+            assert_eq!(format!("{s:?}"), s.name());
+        }
     }
 }

@@ -301,10 +301,16 @@ pub struct DecodedRequest<'a> {
 }
 
 fn id_field<'a>(what: &str, bytes: &'a [u8], len: usize) -> Result<&'a str, WireError> {
-    if len == 0 || len > bytes.len() {
+    if len == 0 {
+        return wire_err(
+            Status::BadParameter,
+            format!("{what} id is empty ({what}_len = 0)"),
+        );
+    }
+    if len > bytes.len() {
         return wire_err(
             Status::TooLarge,
-            format!("{what} id length {len}, must be 1..={}", bytes.len()),
+            format!("{what} id length {len}, at most {}", bytes.len()),
         );
     }
     core::str::from_utf8(&bytes[..len])
@@ -322,6 +328,68 @@ fn id_field<'a>(what: &str, bytes: &'a [u8], len: usize) -> Result<&'a str, Wire
                 )
             }
         })
+}
+
+/// Checks the workspace bound of docs/WIRE.md: every coordinate of the
+/// cloud and of the pose translations within ±[`limits::MAX_COORDINATE_M`],
+/// the cloud inside a box of side [`limits::MAX_CLOUD_EXTENT_M`], and, with a
+/// mug pose, every point within that distance of the mug frame's origin.
+/// Inputs must be finite (checked first). With these bounds the model only
+/// ever sees a mug-frame cloud of at most a metre, so its numbers stay
+/// finite; without them one request's 1e20 m point overflowed the network.
+pub fn check_workspace(
+    cloud: impl IntoIterator<Item = [f32; 3]>,
+    rack_pose: &PoseWire,
+    mug_pose: Option<&PoseWire>,
+) -> Result<(), WireError> {
+    use limits::{MAX_CLOUD_EXTENT_M as EXTENT, MAX_COORDINATE_M as COORD};
+    for (what, p) in [("rack_pose", Some(rack_pose)), ("mug_pose", mug_pose)] {
+        if let Some(p) = p
+            && let Some(i) = p[..3].iter().position(|v| v.abs() > COORD)
+        {
+            return wire_err(
+                Status::OutOfWorkspace,
+                format!("{what}[{i}] = {} m, the workspace bound is ±{COORD} m", p[i]),
+            );
+        }
+    }
+    let origin = mug_pose.map(|p| [p[0], p[1], p[2]]);
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for (i, p) in cloud.into_iter().enumerate() {
+        if p.iter().any(|v| v.abs() > COORD) {
+            return wire_err(
+                Status::OutOfWorkspace,
+                format!("cloud point {i} = {p:?} m, the workspace bound is ±{COORD} m"),
+            );
+        }
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+        if let Some(o) = origin {
+            let d2: f32 = (0..3).map(|a| (p[a] - o[a]) * (p[a] - o[a])).sum();
+            if d2 > EXTENT * EXTENT {
+                return wire_err(
+                    Status::OutOfWorkspace,
+                    format!(
+                        "cloud point {i} is {:.3} m from the mug pose, at most {EXTENT} m: is the pose in the cloud's frame and units?",
+                        d2.sqrt()
+                    ),
+                );
+            }
+        }
+    }
+    if let Some(a) = (0..3).find(|&a| hi[a] - lo[a] > EXTENT) {
+        return wire_err(
+            Status::OutOfWorkspace,
+            format!(
+                "the cloud spans {:.3} m along {}, at most {EXTENT} m: send one mug's points, in metres",
+                hi[a] - lo[a],
+                ["x", "y", "z"][a]
+            ),
+        );
+    }
+    Ok(())
 }
 
 /// Checks a pose on the wire: finite, unit quaternion (±1e-3).
@@ -478,6 +546,7 @@ impl RequestHeader {
         } else {
             None
         };
+        check_workspace(cloud.iter().copied(), &self.rack_pose, mug_pose.as_ref())?;
         let rack = id_field("rack", &self.rack, self.rack_len as usize)?;
         let known_mug = if self.flags & flags::KNOWN_MUG != 0 {
             Some(id_field("mug", &self.mug, self.mug_len as usize)?)
@@ -486,10 +555,12 @@ impl RequestHeader {
         };
         let instruction = if self.flags & flags::EMBEDDING != 0 {
             let len = self.embedding_len as usize;
-            if len == 0 || len > EMBEDDING_DIM {
+            if len != EMBEDDING_DIM {
                 return wire_err(
                     Status::BadEmbedding,
-                    format!("embedding_len {len}, must be 1..={EMBEDDING_DIM}"),
+                    format!(
+                        "embedding_len {len}, must be {EMBEDDING_DIM} (the width of the daemon's encoder)"
+                    ),
                 );
             }
             let e = &self.embedding[..len];
@@ -679,7 +750,7 @@ mod tests {
         assert_eq!(status(&h, &c0), Status::NotUnitQuaternion);
         let mut h = h0;
         h.rack_len = 0;
-        assert_eq!(status(&h, &c0), Status::TooLarge);
+        assert_eq!(status(&h, &c0), Status::BadParameter);
         let mut h = h0;
         h.rack_len = 40;
         assert_eq!(status(&h, &c0), Status::TooLarge);
@@ -708,7 +779,46 @@ mod tests {
         assert_eq!(status(&h, &c0), Status::NonFinite);
         let mut h = h0;
         h.flags |= flags::KNOWN_MUG;
-        assert_eq!(status(&h, &c0), Status::TooLarge);
+        assert_eq!(status(&h, &c0), Status::BadParameter);
+        let mut h = h0;
+        h.flags |= flags::EMBEDDING;
+        h.embedding_len = 383;
+        assert_eq!(status(&h, &c0), Status::BadEmbedding);
+    }
+
+    #[test]
+    fn finite_extremes_are_outside_the_workspace() {
+        let (h0, c0) = good();
+        let mut c = c0.clone();
+        c[5][0] = 1e20;
+        assert_eq!(status(&h0, &c), Status::OutOfWorkspace);
+        let mut c = c0.clone();
+        c[5][2] = -100.5;
+        assert_eq!(status(&h0, &c), Status::OutOfWorkspace);
+        let mut h = h0;
+        h.rack_pose[1] = 3e30;
+        assert_eq!(status(&h, &c0), Status::OutOfWorkspace);
+        let mut h = h0;
+        h.mug_pose[0] = -1e20;
+        assert_eq!(status(&h, &c0), Status::OutOfWorkspace);
+        // A cloud two metres across is not one mug, with or without a pose.
+        let mut c = c0.clone();
+        c[0] = [2.0, 0.0, 0.0];
+        let mut h = h0;
+        h.set_mug_pose(None);
+        assert_eq!(status(&h, &c), Status::OutOfWorkspace);
+        // Points 1.5 m from the stated mug pose: a frame or unit mix-up.
+        let mut h = h0;
+        h.mug_pose[0] = 1.5;
+        assert_eq!(status(&h, &c0), Status::OutOfWorkspace);
+        // The bound itself is inside: 99 m away is a (strange) valid request.
+        let mut h = h0;
+        h.rack_pose[0] = 99.0;
+        assert!(h.decode(&c0, limits::MAX_POINTS).is_ok());
+        let c: Vec<Point> = c0.iter().map(|p| [p[0] + 99.5, p[1], p[2]]).collect();
+        let mut h = h0;
+        h.mug_pose[0] = 99.7;
+        assert!(h.decode(&c, limits::MAX_POINTS).is_ok());
     }
 
     #[test]

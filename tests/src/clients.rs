@@ -112,10 +112,19 @@ pub enum Malformation {
     EmbeddingWrongSize,
     KTooLarge,
     StepsNotConfigured,
+    HugeCloudPoint,
+    HugeMugPose,
+    HugeRackPose,
+    WideCloud,
+    ExtremeEmbedding,
+    UnknownListener,
+    PastDeadline,
+    NoPoseNoHandle,
+    EmptyMugId,
 }
 
 impl Malformation {
-    pub const ALL: [Malformation; 17] = [
+    pub const ALL: [Malformation; 26] = [
         Malformation::WrongVersion,
         Malformation::UnknownFlags,
         Malformation::NanInCloud,
@@ -133,6 +142,15 @@ impl Malformation {
         Malformation::EmbeddingWrongSize,
         Malformation::KTooLarge,
         Malformation::StepsNotConfigured,
+        Malformation::HugeCloudPoint,
+        Malformation::HugeMugPose,
+        Malformation::HugeRackPose,
+        Malformation::WideCloud,
+        Malformation::ExtremeEmbedding,
+        Malformation::UnknownListener,
+        Malformation::PastDeadline,
+        Malformation::NoPoseNoHandle,
+        Malformation::EmptyMugId,
     ];
 
     /// The status the daemon must answer (for a daemon on `configs/small.toml`).
@@ -140,17 +158,22 @@ impl Malformation {
         use Malformation::*;
         match self {
             WrongVersion => Status::VersionMismatch,
-            UnknownFlags | KTooLarge | StepsNotConfigured => Status::BadParameter,
+            UnknownFlags | KTooLarge | StepsNotConfigured | EmptyRackId | EmptyMugId | UnknownListener => {
+                Status::BadParameter
+            }
+            HugeCloudPoint | HugeMugPose | HugeRackPose | WideCloud => Status::OutOfWorkspace,
+            PastDeadline => Status::DeadlineExceeded,
+            NoPoseNoHandle => Status::PoseNotEstimable,
             NotUtf8Instruction => Status::UngroundedInstruction,
             NanInCloud | InfiniteRackPose => Status::NonFinite,
             TooFewPoints => Status::TooFewPoints,
-            TooManyPoints | EmptyRackId | InstructionLengthOverflow => Status::TooLarge,
+            TooManyPoints | InstructionLengthOverflow => Status::TooLarge,
             NotUnitQuaternion => Status::NotUnitQuaternion,
             UnknownRack => Status::UnknownRack,
             UnknownMug => Status::UnknownMug,
             Ungrounded => Status::UngroundedInstruction,
             HookNotOnRack => Status::HookNotOnRack,
-            EmbeddingWrongSize => Status::BadEmbedding,
+            EmbeddingWrongSize | ExtremeEmbedding => Status::BadEmbedding,
         }
     }
 
@@ -186,6 +209,34 @@ impl Malformation {
             EmbeddingWrongSize => h.set_embedding(&[0.1; 10]).unwrap(),
             KTooLarge => h.k = 60,
             StepsNotConfigured => h.steps = 999,
+            HugeCloudPoint => {
+                let mid = cloud.len() / 3;
+                cloud[mid][0] = 1e20;
+            }
+            HugeMugPose => {
+                h.flags |= flags::MUG_POSE_KNOWN;
+                h.mug_pose[2] = -1e20;
+            }
+            HugeRackPose => h.rack_pose[0] = 3e38,
+            WideCloud => cloud[0][1] += 2.0,
+            ExtremeEmbedding => h.set_embedding(&[1e38; 384]).unwrap(),
+            UnknownListener => h.set_listener(0x0bad_1d),
+            PastDeadline => h.deadline_unix_ns = 1,
+            NoPoseNoHandle => {
+                // A bare cylinder wall: no handle, so no frame can be estimated.
+                h.set_mug_pose(None);
+                let n = cloud.len();
+                cloud = (0..n)
+                    .map(|i| {
+                        let a = i as f32 * 0.37;
+                        [0.3 + 0.04 * a.cos(), 0.04 * a.sin(), 0.1 + (i % 50) as f32 * 2e-3]
+                    })
+                    .collect();
+            }
+            EmptyMugId => {
+                h.flags |= flags::KNOWN_MUG;
+                h.mug_len = 0;
+            }
         }
         (h, cloud)
     }

@@ -222,21 +222,76 @@ fn after_sigkill_a_restarted_daemon_serves_again_and_clients_see_it_gone() {
     stop(restarted);
 }
 
-#[test]
-fn a_panic_inside_a_batch_answers_internal_and_the_next_batch_is_served() {
-    let (_dir, d) = start("panic", &[], &["--inject-panic-seed", "666"]);
-    let client = connect(&d.service, Duration::from_secs(30)).unwrap();
-    match client.plan(&mug_query(666, 512, 4)) {
-        Err(ClientError::Rejected { status, .. }) => assert_eq!(status, lhgd_client::Status::Internal),
-        other => panic!("expected Internal, got {other:?}"),
+/// Two clients submit at once (so their requests usually share a batch):
+/// the one whose request meets the injected panic gets `Internal`, the other
+/// gets exactly the answer its request gets alone.
+fn a_panic_stays_its_requests_own(tag: &str, flag: &str) -> String {
+    let (_dir, d) = start(tag, &[], &[flag, "666"]);
+    let a = connect(&d.service, Duration::from_secs(30)).unwrap();
+    let b = connect(&d.service, Duration::from_secs(30)).unwrap();
+    let good = mug_query(667, 512, 4);
+    let alone = b.plan(&good).expect("a request without the fault is served");
+    for _ in 0..3 {
+        let bad = a.submit(&mug_query(666, 512, 4)).unwrap();
+        let mate = b.submit(&good).unwrap();
+        match bad.wait(&a) {
+            Err(ClientError::Rejected { status, .. }) => assert_eq!(status, lhgd_client::Status::Internal),
+            other => panic!("expected Internal, got {other:?}"),
+        }
+        let got = mate.wait(&b).expect("the batch mate is answered");
+        assert_eq!(got.candidates, alone.candidates, "the batch mate's answer changed");
     }
-    let a = client
-        .plan(&mug_query(667, 512, 4))
-        .expect("the next batch is served");
-    assert_eq!(a.candidates.len(), 4);
-    drop(client);
+    drop((a, b));
     let log = stop(d);
-    assert!(log.contains("a panic aborted this batch"), "{log}");
+    assert!(log.contains("internal=3"), "{log}");
+    log
+}
+
+#[test]
+fn a_panic_escaping_the_pipeline_answers_only_its_request_internal() {
+    let log = a_panic_stays_its_requests_own("panic", "--inject-panic-seed");
+    assert!(log.contains("re-planning each request of the batch alone"), "{log}");
+}
+
+#[test]
+fn a_panic_in_one_requests_gdc_answers_only_that_request_internal() {
+    let log = a_panic_stays_its_requests_own("gdcpanic", "--inject-gdc-panic-seed");
+    assert!(!log.contains("re-planning"), "the pipeline itself contains it: {log}");
+    assert!(log.contains("panic in this request's GDC"), "{log}");
+}
+
+#[test]
+fn an_unknown_listener_id_is_rejected_and_its_answer_still_wakes_the_client() {
+    let (_dir, d) = start("listener", &[], &[]);
+    let client = connect(&d.service, Duration::from_secs(30)).unwrap();
+    // A bystander's listener on the clients' wake-up service: the rejection
+    // of an unknown id must wake every listener (that is how its sender is
+    // woken at all), so this one sees an event.
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let bystander = node
+        .service_builder(&ServiceName::new(&ServiceNames::new(&d.service).wake_clients).unwrap())
+        .event()
+        .open()
+        .unwrap()
+        .listener_builder()
+        .create()
+        .unwrap();
+    while bystander.try_wait(|_| {}).unwrap() > 0 {}
+    let q = mug_query(5, 512, 4);
+    let mut h = q.header(99).unwrap();
+    h.set_listener(0x0bad_1d);
+    let r = client.send_header(h, &q.cloud).expect("an answer, not a timeout");
+    assert_eq!(r.status(), Some(lhgd_client::Status::BadParameter), "{}", r.message());
+    assert!(r.message().contains("listener_id"), "{}", r.message());
+    assert!(
+        bystander.try_wait(|_| {}).unwrap() > 0,
+        "the rejection of an unknown listener id woke no listener"
+    );
+    // A known id wakes its own listener only: the bystander stays asleep.
+    client.plan(&q).expect("a valid request is served");
+    assert_eq!(bystander.try_wait(|_| {}).unwrap(), 0, "a targeted wake-up reached a bystander");
+    drop(client);
+    stop(d);
 }
 
 #[test]

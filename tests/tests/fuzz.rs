@@ -122,7 +122,7 @@ fn check(h: &RequestHeader, cloud: &[Point], plan: bool) {
         }
         Ok(d) => {
             let defaults = lhgd_daemon::convert::Defaults { k: 1, steps: 2 };
-            match lhgd_daemon::convert::to_query(&d, defaults) {
+            match lhgd_daemon::convert::to_query(&d, defaults, std::time::Instant::now(), 0) {
                 Err(e) => assert_ne!(e.status, Status::Ok),
                 Ok(q) if plan => {
                     for r in pipeline().plan(std::slice::from_ref(&q)) {

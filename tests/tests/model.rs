@@ -43,7 +43,7 @@ fn shipped_diffusion_model_threads_the_named_hook() {
             which.push((rack, h));
         }
     }
-    let out = s.sample(&reqs).unwrap();
+    let out: Vec<Vec<_>> = s.sample(&reqs).unwrap().into_iter().map(Result::unwrap).collect();
     let mut report = Vec::new();
     let mut total = 0;
     for (poses, (rack, h)) in out.iter().zip(&which) {
@@ -76,12 +76,18 @@ fn same_seed_same_poses_and_batch_mates_do_not_matter() {
     let b = s
         .prepare(&cloud, "rack_curve", table.get("curved").unwrap(), 3, 10)
         .unwrap();
-    let alone = s.sample(std::slice::from_ref(&a)).unwrap();
-    let together = s.sample(&[b, a.clone()]).unwrap();
-    let again = s.sample(&[a]).unwrap();
+    let run = |reqs: &[lhgd_engine::model::sampler::Prepared]| -> Vec<Vec<lhgd_engine::geometry::Pose>> {
+        s.sample(reqs).unwrap().into_iter().map(Result::unwrap).collect()
+    };
+    let alone = run(std::slice::from_ref(&a));
+    let together = run(&[b, a.clone()]);
+    let again = run(&[a]);
     assert_eq!(alone, again, "same seed, same poses");
+    // Bit for bit, not within a tolerance: batch mates change nothing.
+    let bits = |p: &lhgd_engine::geometry::Pose| lhgd_engine::geometry::pose_to_array(p).map(f32::to_bits);
+    assert_eq!(alone[0].len(), together[1].len());
     for (p, q) in alone[0].iter().zip(&together[1]) {
-        assert!(p.translation.distance(q.translation) < 1e-4, "{p:?} vs {q:?}");
+        assert_eq!(bits(p), bits(q), "{p:?} vs {q:?}");
     }
 }
 

@@ -21,6 +21,7 @@ fn pipeline() -> Pipeline {
         shell_radius: 0.003,
         max_k: 64,
         max_points: 16384,
+        inject_gdc_panic_seed: None,
     };
     Pipeline::load(cfg, &Device::flex()).expect("pipeline loads the shipped assets and weights")
 }
@@ -44,6 +45,7 @@ fn query(p: &Pipeline, mug_id: &str, instruction: &str, known: bool, seed: u64) 
         k: 8,
         seed,
         skip_gdc: false,
+        deadline: None,
     }
 }
 
@@ -134,7 +136,7 @@ fn each_user_error_gets_its_status() {
             )
         })
         .collect();
-    assert_eq!(status(q), Status::BadParameter);
+    assert_eq!(status(q), Status::PoseNotEstimable);
     let mut q = good.clone();
     q.rack_pose = Pose {
         rotation: lhgd_engine::geometry::Rot::from_xyzw(0.0, 0.0, 0.0, 3.0),

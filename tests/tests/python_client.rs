@@ -6,7 +6,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use lhgd_tests::harness::{DaemonProcess, small_config, unique_service};
-use lhgd_tests::repo_root;
+use lhgd_tests::{repo_root, wire_md_table};
 
 #[test]
 fn the_python_example_gets_ranked_goal_poses() {
@@ -48,6 +48,48 @@ fn the_python_example_gets_ranked_goal_poses() {
         );
     }
     assert!(stdout.contains("#0: goal xyz"), "{stdout}");
+    d.signal("TERM");
+    assert!(d.wait_exit(Duration::from_secs(20)).success());
+}
+
+#[test]
+fn the_python_client_gets_every_documented_status() {
+    let Ok(python) = std::env::var("LHGD_PYTHON") else {
+        eprintln!("skipped: set LHGD_PYTHON to a Python with `iceoryx2==0.10.0` and numpy");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let service = unique_service("pyerr");
+    let config = small_config(dir.path(), &service, &[]);
+    let mut d = DaemonProcess::start(
+        Path::new(env!("CARGO_BIN_EXE_lhgd-test-daemon")),
+        &config,
+        &service,
+        &[],
+        Duration::from_secs(60),
+    );
+    let out = std::process::Command::new(&python)
+        .arg(repo_root().join("examples/python/wire_errors.py"))
+        .args(["--service", &service])
+        .output()
+        .expect("run python");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    let documented = wire_md_table("### Which request gets which status");
+    let answered: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    assert_eq!(answered.len(), documented.len(), "{stdout}");
+    for row in &documented {
+        let got = answered
+            .iter()
+            .find(|a| a["case"] == row[0].as_str())
+            .unwrap_or_else(|| panic!("the Python client did not send {}: {stdout}", row[0]));
+        assert_eq!(got["status"], row[2].as_str(), "case {}: {got}", row[0]);
+        assert!(!got["message"].as_str().unwrap_or("").is_empty(), "{got}");
+    }
     d.signal("TERM");
     assert!(d.wait_exit(Duration::from_secs(20)).success());
 }

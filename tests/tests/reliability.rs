@@ -39,35 +39,92 @@ fn stop(mut d: DaemonProcess) -> String {
     d.log_text()
 }
 
+/// The per-status counts of the daemon's JSON `stopped` line.
+fn daemon_counts(log: &str) -> std::collections::BTreeMap<String, u64> {
+    let line = log
+        .lines()
+        .find(|l| l.contains("stopped: services removed"))
+        .unwrap_or_else(|| panic!("no summary line:\n{log}"));
+    let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"));
+    let by = v["by_status"].as_str().unwrap_or_else(|| panic!("{line}"));
+    by.split_whitespace()
+        .filter(|p| *p != "none")
+        .map(|p| {
+            let (k, n) = p.split_once('=').unwrap_or_else(|| panic!("{by}"));
+            (k.to_string(), n.parse().unwrap())
+        })
+        .collect()
+}
+
 #[test]
-fn ten_thousand_malformed_requests_each_get_their_status_and_valid_ones_their_answer() {
-    let (_dir, d) = start("flood", &[]);
-    // 10 200 requests, every 51st valid: 10 000 malformed, 200 valid.
-    let (status, out, err) = run_client(
-        Path::new(CLIENT),
-        &args(
-            &d.service,
-            &["--mode", "mixed", "--requests", "10200", "--valid-every", "51"],
-        ),
-        Duration::from_secs(600),
+fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let service = unique_service("poison");
+    let config = small_config(dir.path(), &service, &[]);
+    let d = DaemonProcess::start(
+        Path::new(DAEMON),
+        &config,
+        &service,
+        &["--log-format", "json"],
+        Duration::from_secs(60),
     );
+    // Client A: 10 200 requests, every 51st valid — 10 000 malformed ones
+    // cycling through every case of `Malformation` (finite extremes, unknown
+    // listener ids, past deadlines, unestimable poses included). Client B,
+    // at the same time: only valid requests, batched with A's.
+    let (poison, valid) = std::thread::scope(|s| {
+        let poison = s.spawn(|| {
+            run_client(
+                Path::new(CLIENT),
+                &args(
+                    &service,
+                    &["--mode", "mixed", "--requests", "10200", "--valid-every", "51", "--seed", "3"],
+                ),
+                Duration::from_secs(600),
+            )
+        });
+        let valid = s.spawn(|| {
+            run_client(
+                Path::new(CLIENT),
+                &args(&service, &["--mode", "valid", "--requests", "150", "--seed", "9"]),
+                Duration::from_secs(600),
+            )
+        });
+        (poison.join().unwrap(), valid.join().unwrap())
+    });
+    let (status, out, err) = poison;
     assert!(status.success(), "{out}\n{err}");
-    let s = summary(&out);
-    assert_eq!(s["wrong_status"], 0, "{s}");
-    assert_eq!(s["ok"], 200, "{s}");
-    assert_eq!(s["invalid"], 0, "{s}");
-    let rejected: u64 = s["statuses"]
+    let p = summary(&out);
+    assert_eq!(p["wrong_status"], 0, "{p}");
+    assert_eq!(p["ok"], 200, "{p}");
+    assert_eq!(p["invalid"], 0, "{p}");
+    let rejected: u64 = p["statuses"]
         .as_object()
         .unwrap()
         .values()
         .map(|v| v.as_u64().unwrap())
         .sum();
-    assert_eq!(rejected, 10_000, "{s}");
+    assert_eq!(rejected, 10_000, "{p}");
+    let (status, out, err) = valid;
+    assert!(status.success(), "{out}\n{err}");
+    let v = summary(&out);
+    assert_eq!(v["ok"], 150, "the valid client got a non-Ok answer: {v}");
+    assert_eq!(v["invalid"], 0, "{v}");
     let log = stop(d);
+    // The daemon's counters equal the answers the clients received, per status.
+    let mut received: std::collections::BTreeMap<String, u64> = p["statuses"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
+        .collect();
+    received.insert("Ok".into(), 350);
+    assert_eq!(daemon_counts(&log), received, "daemon counters vs answers received");
+    assert!(!received.contains_key("Internal"), "{received:?}");
     // Rejections are logged rate-limited, not one line each.
     let lines = log.lines().filter(|l| l.contains("rejected:")).count();
     assert!(lines < 2000, "{lines} rejection lines for 10 000 rejections");
-    assert!(log.contains("received=10200"), "{log}");
+    assert!(log.contains("\"received\":10350"), "{log}");
 }
 
 #[test]

@@ -245,6 +245,7 @@ fn in_process(p: &Pipeline, requests: usize, points: usize, k: usize) -> Row {
             k: q.k,
             seed: q.seed,
             skip_gdc: false,
+            deadline: None,
         };
         let t = Instant::now();
         let r = p.plan(std::slice::from_ref(&eq));

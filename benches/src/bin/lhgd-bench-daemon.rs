@@ -25,8 +25,8 @@ struct BenchCli {
 fn main() -> ExitCode {
     let cli = BenchCli::parse();
     let hooks = lhgd_daemon::TestHooks {
-        panic_on_seed: None,
         ipc_only: cli.ipc_only,
+        ..lhgd_daemon::TestHooks::default()
     };
     let Some(path) = cli.uds else {
         return lhgd_daemon::run(cli.daemon, hooks);

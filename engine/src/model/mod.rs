@@ -76,6 +76,10 @@ pub enum ModelError {
     EmbeddingSize { found: usize, expected: usize },
     #[error(transparent)]
     Diffusion(#[from] crate::schedule::hybrid::DiffusionError),
+    /// The network's output for one request is not finite: its inputs drove
+    /// the model out of range. Confined to that request.
+    #[error("the model's {stage} for this request is not finite")]
+    NonFiniteOutput { stage: &'static str },
 }
 
 impl TrainedConfig {

@@ -102,6 +102,16 @@ impl Sampler {
             .model
             .mug_and_language_tokens(cloud_tensor(&[cloud], &self.device), lang);
         let context = Tensor::cat(vec![m, rack_token.clone(), l], 0);
+        // Checked here so that a request whose cloud overflows the encoder
+        // never enters the shared diffusion batch.
+        let values: Vec<f32> = context
+            .clone()
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|_| ModelError::NonFiniteOutput { stage: "context tokens" })?;
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NonFiniteOutput { stage: "context tokens" });
+        }
         Ok(Prepared {
             context,
             candidates,
@@ -111,10 +121,15 @@ impl Sampler {
 
     /// Sample goal poses (mug frame in rack frame, metres) for every request:
     /// one batched network call per step over all candidates.
-    pub fn sample(&self, requests: &[Prepared]) -> Result<Vec<Vec<Pose>>, ModelError> {
+    ///
+    /// A request whose rows turn non-finite fails alone (the inner `Err`);
+    /// its batch mates' rows are computed exactly as without it, since every
+    /// operation of a step is row-wise and every request has its own RNG
+    /// stream. The outer `Err` is a failure of the batch itself (a bug).
+    pub fn sample(&self, requests: &[Prepared]) -> Result<Vec<Result<Vec<Pose>, ModelError>>, ModelError> {
         let total: usize = requests.iter().map(|r| r.candidates).sum();
         if total == 0 {
-            return Ok(requests.iter().map(|_| Vec::new()).collect());
+            return Ok(requests.iter().map(|_| Ok(Vec::new())).collect());
         }
         let d = self.config.net.d_model;
         // [B, 3, d]: each candidate carries its request's tokens.
@@ -141,8 +156,9 @@ impl Sampler {
             .enumerate()
             .flat_map(|(i, r)| std::iter::repeat_n(i, r.candidates))
             .collect();
+        let mut failed: Vec<Option<ModelError>> = requests.iter().map(|_| None).collect();
         let poses = match self.config.kind {
-            ModelKind::Diffusion => self.reverse(context, &owner, &mut rngs)?,
+            ModelKind::Diffusion => self.reverse(context, &owner, &mut rngs, &mut failed)?,
             ModelKind::Regression => self.regress(context, total),
         };
         let mut out: Vec<Vec<Pose>> = requests
@@ -150,9 +166,20 @@ impl Sampler {
             .map(|r| Vec::with_capacity(r.candidates))
             .collect();
         for (p, &i) in poses.into_iter().zip(&owner) {
-            out[i].push(pose(p.rotation, self.config.denormalise(p.translation)));
+            let p = pose(p.rotation, self.config.denormalise(p.translation));
+            if failed[i].is_none() && !(p.translation.is_finite() && p.rotation.is_finite()) {
+                failed[i] = Some(ModelError::NonFiniteOutput { stage: "goal pose" });
+            }
+            out[i].push(p);
         }
-        Ok(out)
+        Ok(out
+            .into_iter()
+            .zip(failed)
+            .map(|(poses, f)| match f {
+                None => Ok(poses),
+                Some(e) => Err(e),
+            })
+            .collect())
     }
 
     fn features(&self, poses: &[Pose]) -> Tensor<2> {
@@ -167,11 +194,15 @@ impl Sampler {
             .collect()
     }
 
+    /// The reverse diffusion. A row whose step fails (non-finite network
+    /// output) marks its request in `failed`; that request's rows then stay
+    /// frozen at their last finite state and draw no more random numbers.
     fn reverse(
         &self,
         context: Tensor<3>,
         owner: &[usize],
         rngs: &mut [ChaCha8Rng],
+        failed: &mut [Option<ModelError>],
     ) -> Result<Vec<Pose>, ModelError> {
         let mut x: Vec<Pose> = owner
             .iter()
@@ -182,7 +213,14 @@ impl Sampler {
             let tt = Tensor::<1>::full([x.len()], t as f32 / t_max, &self.device);
             let out = Self::outputs(self.model.step(context.clone(), self.features(&x), tt));
             for (k, (o, xi)) in out.iter().zip(x.iter_mut()).enumerate() {
-                *xi = self.scheduler.step(o, step, xi, &mut rngs[owner[k]])?;
+                let i = owner[k];
+                if failed[i].is_some() {
+                    continue;
+                }
+                match self.scheduler.step(o, step, xi, &mut rngs[i]) {
+                    Ok(next) => *xi = next,
+                    Err(e) => failed[i] = Some(e.into()),
+                }
             }
         }
         Ok(x)

@@ -87,6 +87,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                 k: o.k,
                 seed: o.seed * 1000 + qi as u64,
                 skip_gdc: false,
+                deadline: None,
             };
             let raw = p
                 .plan(&[GoalQuery {

@@ -250,6 +250,7 @@ fn run_trial(p: &Pipeline, demos: &Demos, t: &Trial, k: usize) -> Outcome {
         k,
         seed: t.seed,
         skip_gdc: true,
+        deadline: None,
     };
     let started = Instant::now();
     let raw = p.plan(std::slice::from_ref(&q)).remove(0);

@@ -53,6 +53,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         k: o.k,
         seed: o.seed,
         skip_gdc: false,
+        deadline: None,
     };
     let a = p
         .plan(&[q])

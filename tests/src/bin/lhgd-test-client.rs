@@ -101,7 +101,9 @@ fn main() {
                 Ok(Outcome::Answer(ans)) => break Ok(ans),
                 Ok(Outcome::Raw(resp, m)) => {
                     let got = resp.status();
-                    *statuses.entry(format!("{got:?}")).or_default() += 1;
+                    *statuses
+                        .entry(got.map_or("unknown".into(), |s| s.name().to_string()))
+                        .or_default() += 1;
                     if got != Some(m.expected()) {
                         wrong_status += 1;
                         invalid.push(format!(
@@ -174,7 +176,7 @@ enum Outcome {
 
 fn status_key(e: &ClientError) -> String {
     match e {
-        ClientError::Rejected { status, .. } => format!("{status:?}"),
+        ClientError::Rejected { status, .. } => status.name().to_string(),
         ClientError::Busy { .. } => "Busy".into(),
         ClientError::Timeout { .. } => "Timeout".into(),
         ClientError::DaemonGone { .. } => "DaemonGone".into(),

@@ -13,9 +13,13 @@ static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
 struct TestCli {
     #[command(flatten)]
     daemon: lhgd_daemon::Cli,
-    /// Panic inside any batch holding a request with this seed.
+    /// Panic inside any batch holding a request with this seed (outside the
+    /// pipeline's per-query guards: the daemon must re-plan the batch).
     #[arg(long)]
     inject_panic_seed: Option<u64>,
+    /// Panic inside the GDC stage of the request with this seed.
+    #[arg(long)]
+    inject_gdc_panic_seed: Option<u64>,
 }
 
 fn main() -> ExitCode {
@@ -24,6 +28,7 @@ fn main() -> ExitCode {
         cli.daemon,
         lhgd_daemon::TestHooks {
             panic_on_seed: cli.inject_panic_seed,
+            panic_in_gdc_seed: cli.inject_gdc_panic_seed,
             ipc_only: false,
         },
     )
