@@ -290,6 +290,9 @@ fn an_unknown_listener_id_is_rejected_and_its_answer_still_wakes_the_client() {
     // A known id wakes its own listener only: the bystander stays asleep.
     client.plan(&q).expect("a valid request is served");
     assert_eq!(bystander.try_wait(|_| {}).unwrap(), 0, "a targeted wake-up reached a bystander");
+    // Release every port first: stop() checks that no service is left behind.
+    drop(bystander);
+    drop(node);
     drop(client);
     stop(d);
 }

@@ -114,54 +114,88 @@ fn wild(rng: &mut ChaCha8Rng, sane: f32) -> f32 {
     }
 }
 
-/// An arbitrary query R, from plausible to absurd.
+/// An arbitrary query R, from plausible to absurd: half the cases are
+/// hostile (each field corrupted with probability 0.15), the other half stay
+/// inside every bound but are odd (degenerate clouds, subnormals, a cloud at
+/// the 1 m extent, any K, seed, instruction or deadline), so that the fuzz
+/// reaches the diffusion and GDC stages, not only validation.
 fn arbitrary_query(rng: &mut ChaCha8Rng) -> GoalQuery {
+    let p = if rng.random_bool(0.5) { 0.15 } else { 0.0 };
     let mut q = valid_query();
     let mug = ["mug_train_000", "mug_unseen_001", "mug_train_004"][rng.random_range(0..3)];
     let at = pose(random_rotation(rng), Vec3::new(0.25, 0.1, 0.05));
-    let n = [0, 10, 64, 200, 700][rng.random_range(0..5)];
+    let n = if rng.random_bool(p) { [0, 10, 63][rng.random_range(0..3)] } else { rng.random_range(64..900) };
     q.cloud = mug_cloud(mug, &at, n.max(1), rng.next_u64());
     q.cloud.truncate(n);
-    if rng.random_bool(0.5) {
-        for p in q.cloud.iter_mut() {
+    match rng.random_range(0..10) {
+        // Degenerate but in bounds: one point repeated, a segment, subnormal jitter.
+        0 => q.cloud.iter_mut().for_each(|x| *x = at.translation),
+        1 => {
+            let len = q.cloud.len().max(1) as f32;
+            q.cloud.iter_mut().enumerate().for_each(|(i, x)| {
+                *x = at.translation + Vec3::X * (0.99 * i as f32 / len - 0.495)
+            })
+        }
+        2 => q.cloud.iter_mut().for_each(|x| x.z += 1e-40),
+        _ => {}
+    }
+    if rng.random_bool(p) {
+        for x in q.cloud.iter_mut() {
             if rng.random_bool(0.05) {
-                *p = Vec3::new(wild(rng, p.x), wild(rng, p.y), wild(rng, p.z));
+                *x = Vec3::new(wild(rng, x.x), wild(rng, x.y), wild(rng, x.z));
             }
         }
     }
-    if rng.random_bool(0.3) {
+    if rng.random_bool(p) {
         // Scale the whole cloud: millimetres sent as metres, and worse.
         let s = [1e3, 1e6, 1e-3, 37.0][rng.random_range(0..4)];
-        q.cloud.iter_mut().for_each(|p| *p *= s);
+        q.cloud.iter_mut().for_each(|x| *x *= s);
     }
-    let wild_pose = |rng: &mut ChaCha8Rng, p: Pose| -> Pose {
-        if rng.random_bool(0.6) {
-            return p;
+    let wild_pose = |rng: &mut ChaCha8Rng, pose_in: Pose| -> Pose {
+        if !rng.random_bool(p) {
+            return pose_in;
         }
-        let t = p.translation;
-        let r = p.rotation;
+        let t = pose_in.translation;
+        let r = pose_in.rotation;
         pose(
             Rot::from_xyzw(wild(rng, r.x), wild(rng, r.y), wild(rng, r.z), wild(rng, r.w)),
             Vec3::new(wild(rng, t.x), wild(rng, t.y), wild(rng, t.z)),
         )
     };
-    q.mug_pose = if rng.random_bool(0.25) { None } else { Some(wild_pose(rng, at)) };
+    q.mug_pose = if rng.random_bool(0.2) {
+        None
+    } else {
+        // In bounds: the stated pose up to 0.9 m off the cloud.
+        let off = if rng.random_bool(0.2) { Vec3::Y * rng.random_range(0.0..0.9) } else { Vec3::ZERO };
+        Some(wild_pose(rng, pose(at.rotation, at.translation + off)))
+    };
+    q.rack_pose = if rng.random_bool(0.3) {
+        pose(random_rotation(rng), Vec3::new(rng.random_range(-90.0..90.0), 0.0, 0.0))
+    } else {
+        q.rack_pose
+    };
     q.rack_pose = wild_pose(rng, q.rack_pose);
-    q.rack = ["rack_height", "rack_curve", "rack_nope"][rng.random_range(0..3)].into();
-    q.known_mug = [None, Some("mug_train_000"), Some(mug), Some("mug_nope")][rng.random_range(0..4)].map(String::from);
-    q.instruction = match rng.random_range(0..7) {
+    q.rack = if rng.random_bool(p) { "rack_nope" } else { ["rack_height", "rack_curve"][rng.random_range(0..2)] }.into();
+    q.known_mug = match rng.random_range(0..4) {
+        0 => Some("mug_train_000".into()),
+        1 => Some(mug.into()),
+        2 if rng.random_bool(p) => Some("mug_nope".into()),
+        _ => None,
+    };
+    q.instruction = match rng.random_range(0..8) {
         0 => Instruction::Text("place the mug on the lower rack".into()),
         1 => Instruction::Text("hang it on the curved hook".into()),
-        2 => Instruction::Text("place the mug on the red rack".into()),
-        3 => Instruction::Text("x".repeat(rng.random_range(0..400))),
-        4 => Instruction::Embedding((0..384).map(|_| wild(rng, 0.05)).collect()),
-        5 => Instruction::Embedding(pipeline().table.get("higher").unwrap().to_vec()),
+        2 => Instruction::Text("any".into()),
+        3 if rng.random_bool(p) => Instruction::Text("place the mug on the red rack".into()),
+        4 if rng.random_bool(p) => Instruction::Text("x".repeat(rng.random_range(0..400))),
+        5 if rng.random_bool(p) => Instruction::Embedding((0..384).map(|_| wild(rng, 0.05)).collect()),
+        6 => Instruction::Embedding(pipeline().table.get("higher").unwrap().to_vec()),
         _ => Instruction::Text("place the mug on the higher rack".into()),
     };
-    q.k = [0, 1, 2, 5, 9, 10_000][rng.random_range(0..6)];
+    q.k = if rng.random_bool(p) { [0, 9, 10_000][rng.random_range(0..3)] } else { rng.random_range(1..=8) };
     q.seed = if rng.random_bool(0.1) { PANIC_SEED } else { rng.next_u64() };
     q.skip_gdc = rng.random_bool(0.2);
-    q.deadline = match rng.random_range(0..8) {
+    q.deadline = match rng.random_range(0..10) {
         0 => Some(Instant::now()),
         1 => Some(Instant::now() + Duration::from_micros(rng.random_range(0..3000))),
         _ => None,

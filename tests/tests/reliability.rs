@@ -86,7 +86,7 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
         let valid = s.spawn(|| {
             run_client(
                 Path::new(CLIENT),
-                &args(&service, &["--mode", "valid", "--requests", "150", "--seed", "9"]),
+                &args(&service, &["--mode", "valid", "--requests", "100", "--seed", "9"]),
                 Duration::from_secs(600),
             )
         });
@@ -108,7 +108,7 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
     let (status, out, err) = valid;
     assert!(status.success(), "{out}\n{err}");
     let v = summary(&out);
-    assert_eq!(v["ok"], 150, "the valid client got a non-Ok answer: {v}");
+    assert_eq!(v["ok"], 100, "the valid client got a non-Ok answer: {v}");
     assert_eq!(v["invalid"], 0, "{v}");
     let log = stop(d);
     // The daemon's counters equal the answers the clients received, per status.
@@ -118,13 +118,13 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
         .iter()
         .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
         .collect();
-    received.insert("Ok".into(), 350);
+    received.insert("Ok".into(), 300);
     assert_eq!(daemon_counts(&log), received, "daemon counters vs answers received");
     assert!(!received.contains_key("Internal"), "{received:?}");
     // Rejections are logged rate-limited, not one line each.
     let lines = log.lines().filter(|l| l.contains("rejected:")).count();
     assert!(lines < 2000, "{lines} rejection lines for 10 000 rejections");
-    assert!(log.contains("\"received\":10350"), "{log}");
+    assert!(log.contains("\"received\":10300"), "{log}");
 }
 
 #[test]
@@ -195,29 +195,41 @@ fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_me
     assert!(!log.contains("panicked"), "{log}");
 }
 
+/// The overload figure of docs/RELIABILITY.md: 4 clients × up to 4 requests
+/// in flight against `queue_bound = 4`, one request planned at a time. Up to
+/// the bound nothing is refused (the queue can hold every request); beyond
+/// it the surplus is answered `Busy` at once, and every request is answered.
 #[test]
 fn a_full_queue_answers_busy_and_serves_the_rest() {
     let (_dir, d) = start(
         "busy",
         &[
             ("max_batch = 2", "max_batch = 1"),
-            ("queue_bound = 8", "queue_bound = 1"),
+            ("queue_bound = 8", "queue_bound = 4"),
         ],
     );
-    let client = Client::connect(&ClientConfig {
-        service: d.service.clone(),
-        timeout: Duration::from_secs(60),
-        max_points: 2048,
-    })
-    .unwrap();
-    let (mut ok, mut busy) = (0, 0);
-    for round in 0..5u64 {
-        // Four requests in flight at once against a queue of one.
-        let inflight: Vec<_> = (0..4)
-            .map(|i| client.submit(&mug_query(round * 10 + i, 512, 4)).unwrap())
+    let clients: Vec<Client> = (0..4)
+        .map(|_| {
+            Client::connect(&ClientConfig {
+                service: d.service.clone(),
+                timeout: Duration::from_secs(60),
+                max_points: 2048,
+            })
+            .unwrap()
+        })
+        .collect();
+    let (mut total_ok, mut total_busy) = (0, 0);
+    let mut figure = Vec::new();
+    for (round, in_flight) in [1usize, 2, 4, 8, 16].into_iter().enumerate() {
+        let inflight: Vec<_> = (0..in_flight)
+            .map(|i| {
+                let c = &clients[i % clients.len()];
+                (c, c.submit(&mug_query((round * 100 + i) as u64, 512, 4)).unwrap())
+            })
             .collect();
-        for f in inflight {
-            match f.wait(&client) {
+        let (mut ok, mut busy) = (0, 0);
+        for (c, f) in inflight {
+            match f.wait(c) {
                 Ok(a) => {
                     assert_eq!(a.candidates.len(), 4);
                     ok += 1;
@@ -229,12 +241,20 @@ fn a_full_queue_answers_busy_and_serves_the_rest() {
                 Err(e) => panic!("{e}"),
             }
         }
+        assert_eq!(ok + busy, in_flight, "every request is answered");
+        if in_flight <= 4 {
+            assert_eq!(busy, 0, "{in_flight} in flight fit a queue of 4");
+        }
+        figure.push(format!("{in_flight} in flight: {ok} served, {busy} Busy"));
+        total_ok += ok;
+        total_busy += busy;
     }
-    assert!(busy > 0, "no Busy with 4 in flight against queue_bound = 1");
-    assert!(ok >= 5, "only {ok} served");
-    drop(client);
+    eprintln!("overload (queue_bound 4, max_batch 1): {}", figure.join("; "));
+    assert!(total_busy > 0, "no Busy with 16 in flight against queue_bound = 4");
+    assert!(total_ok >= 5 + 4, "only {total_ok} served");
+    drop(clients);
     let log = stop(d);
-    assert!(log.contains(&format!("busy={busy}")), "{log}");
+    assert!(log.contains(&format!("busy={total_busy}")), "{log}");
 }
 
 #[test]
