@@ -142,7 +142,10 @@ mod tests {
         let mut h = header();
         h.steps = 10;
         let d = h.decode(&cloud, limits::MAX_POINTS).unwrap();
-        assert_eq!(to_query(&d, DEFAULTS, Instant::now(), 0).unwrap_err().status, Status::BadParameter);
+        assert_eq!(
+            to_query(&d, DEFAULTS, Instant::now(), 0).unwrap_err().status,
+            Status::BadParameter
+        );
         h.steps = 50;
         let d = h.decode(&cloud, limits::MAX_POINTS).unwrap();
         assert!(to_query(&d, DEFAULTS, Instant::now(), 0).is_ok());
@@ -151,7 +154,10 @@ mod tests {
     #[test]
     fn deadlines_map_onto_the_monotonic_clock() {
         let t = Instant::now();
-        assert_eq!(deadline_instant(1_500, t, 1_000), Some(t + Duration::from_nanos(500)));
+        assert_eq!(
+            deadline_instant(1_500, t, 1_000),
+            Some(t + Duration::from_nanos(500))
+        );
         // Already past: due at receipt.
         assert_eq!(deadline_instant(10, t, 1_000), Some(t));
         // Centuries ahead cannot overflow the clock; it is no deadline.

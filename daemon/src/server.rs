@@ -112,7 +112,11 @@ impl Stats {
             .filter(|s| self.sent(**s) > 0)
             .map(|s| format!("{}={}", s.name(), self.sent(*s)))
             .collect();
-        if parts.is_empty() { "none".into() } else { parts.join(" ") }
+        if parts.is_empty() {
+            "none".into()
+        } else {
+            parts.join(" ")
+        }
     }
 }
 
@@ -639,7 +643,9 @@ impl Daemon {
                 queries
                     .iter()
                     .map(|q| match guarded(std::slice::from_ref(q)) {
-                        Ok(mut r) => r.pop().unwrap_or_else(|| Err(PlanError::Internal("no answer".into()))),
+                        Ok(mut r) => r
+                            .pop()
+                            .unwrap_or_else(|| Err(PlanError::Internal("no answer".into()))),
                         Err(_) => Err(PlanError::Internal(
                             "a panic inside the daemon while planning this request (logged)".into(),
                         )),

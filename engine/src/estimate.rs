@@ -8,7 +8,8 @@
 //! 2. **Axis sign**: the bottom is closed, the top open — points near the axis
 //!    lie at the bottom end only; +z points away from them.
 //! 3. **Handle direction** (+x): the mean radial direction of the points well
-//!    outside the fitted body radius.
+//!    outside the body, whose radius is fitted as a line in the height (walls
+//!    narrow or flare).
 //! 4. **Origin**: on the axis, at the lowest projection (the bottom's centre).
 //!
 //! The estimate's accuracy on the shipped mugs is measured by a test and
@@ -21,7 +22,7 @@ use crate::geometry::{Pose, Real, Vec3, rot_from_axes};
 pub enum EstimateError {
     #[error("the cloud has {0} points; pose estimation needs at least 64")]
     TooFewPoints(usize),
-    #[error("no handle found: no points stand out of the fitted body ({0})")]
+    #[error("no handle found: {0}")]
     NoHandle(String),
 }
 
@@ -164,20 +165,69 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
     } else {
         axis
     };
-    // 3. Handle: points clearly outside the body.
-    let outside: Vec<Vec3> = pts
+    // 3. Handle: points clearly outside the body. Walls may narrow or flare,
+    //    so the body's radius is a line in the height, fitted to the points and
+    //    refitted without the farthest fifth (the handle); a point stands out
+    //    when it lies beyond that line by more than the wall's spread + 6 mm.
+    //    Every point takes part here (the handle is a few percent of them);
+    //    the axis search above uses at most 512.
+    let hr: Vec<(f64, f64, Vec3)> = cloud
         .iter()
         .map(|p| {
-            let q = *p - centre_line;
-            q - axis * q.dot(axis)
+            let q = (*p - centroid) - centre_line;
+            let h = q.dot(axis);
+            let r = q - axis * h;
+            (h as f64, r.length() as f64, r)
         })
-        .filter(|r| r.length() as f64 > radius * 1.15 + 0.004)
+        .collect();
+    let fit_line = |v: &[&(f64, f64, Vec3)]| -> (f64, f64) {
+        let n = v.len().max(1) as f64;
+        let (mh, mr) = (
+            v.iter().map(|x| x.0).sum::<f64>() / n,
+            v.iter().map(|x| x.1).sum::<f64>() / n,
+        );
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for x in v {
+            sxy += (x.0 - mh) * (x.1 - mr);
+            sxx += (x.0 - mh) * (x.0 - mh);
+        }
+        let b = if sxx > 1e-12 { sxy / sxx } else { 0.0 };
+        (mr - b * mh, b)
+    };
+    // The walls only: the bottom's points (radius 0 to R) are no body radius.
+    let all: Vec<&(f64, f64, Vec3)> = hr.iter().filter(|x| x.1 > 0.6 * radius).collect();
+    if all.len() < 16 {
+        return Err(EstimateError::NoHandle(format!(
+            "only {} points on the walls of a body of radius {:.1} mm",
+            all.len(),
+            radius * 1e3
+        )));
+    }
+    let (a0, b0) = fit_line(&all);
+    let mut by_res: Vec<(f64, &(f64, f64, Vec3))> = all.iter().map(|x| (x.1 - (a0 + b0 * x.0), *x)).collect();
+    by_res.sort_by(|p, q| p.0.total_cmp(&q.0));
+    let body: Vec<&(f64, f64, Vec3)> = by_res[..by_res.len() * 4 / 5].iter().map(|x| x.1).collect();
+    let (a, b) = fit_line(&body);
+    let mut res: Vec<f64> = body.iter().map(|x| x.1 - (a + b * x.0)).collect();
+    res.sort_by(f64::total_cmp);
+    let spread = res[res.len() * 9 / 10] - res[res.len() / 10];
+    let threshold = spread + 0.005;
+    let outside: Vec<Vec3> = hr
+        .iter()
+        .filter(|x| x.1 - (a + b * x.0) > threshold)
+        .map(|x| x.2)
         .collect();
     if outside.len() < 5 {
+        let farthest = hr
+            .iter()
+            .map(|x| x.1 - (a + b * x.0))
+            .fold(f64::NEG_INFINITY, f64::max);
         return Err(EstimateError::NoHandle(format!(
-            "{} points outside radius {:.1} mm",
+            "{} points stand more than {:.1} mm out of a body of radius {:.1} mm (the farthest {:.1} mm)",
             outside.len(),
-            radius * 1e3
+            threshold * 1e3,
+            radius * 1e3,
+            farthest * 1e3
         )));
     }
     let x = (outside.iter().copied().sum::<Vec3>()).normalize();

@@ -267,7 +267,12 @@ impl EmbeddingTable {
             .entries
             .iter()
             .map(|e| {
-                let dot: f64 = e.embedding.iter().zip(v).map(|(&a, &b)| f64::from(a) * f64::from(b)).sum();
+                let dot: f64 = e
+                    .embedding
+                    .iter()
+                    .zip(v)
+                    .map(|(&a, &b)| f64::from(a) * f64::from(b))
+                    .sum();
                 (e, (dot / norm.max(1e-12)) as f32)
             })
             .max_by(|a, b| a.1.total_cmp(&b.1))

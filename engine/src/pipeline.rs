@@ -146,7 +146,9 @@ pub enum PlanError {
     BadParameter(String),
     #[error("{0}")]
     OutOfWorkspace(String),
-    #[error("no mug pose given and none could be estimated from the cloud: {0}; send the mug pose, or a cloud that shows the handle")]
+    #[error(
+        "no mug pose given and none could be estimated from the cloud: {0}; send the mug pose, or a cloud that shows the handle"
+    )]
     PoseNotEstimable(String),
     #[error("{0}; the request fails the same way every time: check its cloud and poses (units: metres)")]
     Unplannable(String),
@@ -386,11 +388,7 @@ impl Pipeline {
         let checked: Vec<Option<Valid>> = queries
             .iter()
             .zip(&mut results)
-            .map(|(q, r)| {
-                self.validate(q)
-                    .map_err(|e| *r = Some(Err(e)))
-                    .ok()
-            })
+            .map(|(q, r)| self.validate(q).map_err(|e| *r = Some(Err(e))).ok())
             .collect();
         let validate_us = t0.elapsed().as_micros() as u64;
         let t1 = Instant::now();
@@ -501,12 +499,12 @@ impl Pipeline {
         let scored: Vec<Scored> = if q.skip_gdc {
             score_only(model, poses, rack, down, &self.config.gdc)
         } else {
-            correct_and_rank(model, poses, rack, down, &self.config.gdc, q.seed, q.deadline).map_err(
-                |e| match e {
+            correct_and_rank(model, poses, rack, down, &self.config.gdc, q.seed, q.deadline).map_err(|e| {
+                match e {
                     GdcError::DeadlineExceeded => PlanError::DeadlineExceeded("during the GDC correction"),
                     GdcError::Schedule(e) => PlanError::Internal(e.to_string()),
-                },
-            )?
+                }
+            })?
         };
         let to_mug = inverse(&v.mug_pose);
         // The handle's location in the mug frame decides which hook a pose uses.

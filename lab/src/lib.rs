@@ -4,6 +4,7 @@
 
 pub mod cmd;
 pub mod dataset;
+pub mod judge;
 pub mod physics;
 pub mod plot;
 pub mod render;

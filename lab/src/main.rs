@@ -9,7 +9,9 @@ use clap::{Parser, Subcommand};
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use lhgd::cmd;
-use lhgd_engine::scene::library::{DEFAULT_SEED, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS};
+use lhgd_engine::scene::library::{
+    DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_SEED, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS,
+};
 
 #[derive(Parser)]
 #[command(
@@ -55,7 +57,7 @@ enum Command {
         #[arg(long, default_value = "assets/weights")]
         weights: PathBuf,
         /// Trials per (mug, rack, instruction) combination.
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 10)]
         trials: usize,
         #[arg(long, default_value_t = 8)]
         k: usize,
@@ -64,11 +66,15 @@ enum Command {
         /// One rack, one seen and one unseen mug, 1 trial each: minutes, same code.
         #[arg(long)]
         quick: bool,
-        /// Comma-separated subset: table1,table2,table3,fig9,robustness.
+        /// Comma-separated subset: settings,table1,table2,table3,fig9.
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
         #[arg(long, default_value = "eval")]
         out: PathBuf,
+        /// Also write the report to this file (e.g. EVAL.md), keeping its
+        /// section headed "## Commentary (kept by `lhgd eval`)".
+        #[arg(long)]
+        report: Option<PathBuf>,
     },
     /// One query: ranked candidates as a table, the scene as PNG (or OBJ).
     Plan {
@@ -103,12 +109,15 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = DEFAULT_SEED)]
         seed: u64,
-        /// Training mugs (the paper uses 10; hundreds make a large family).
+        /// Training mugs, drawn from the broad procedural family.
         #[arg(long, default_value_t = DEFAULT_TRAIN_MUGS)]
         train_mugs: usize,
-        /// Unseen test mugs, from a disjoint region of the parameter space.
+        /// Unseen instances of the same family (held out: never trained on).
         #[arg(long, default_value_t = DEFAULT_UNSEEN_MUGS)]
         unseen_mugs: usize,
+        /// Out-of-family mugs from regions outside the family (held out, reported apart).
+        #[arg(long, default_value_t = DEFAULT_OUT_OF_FAMILY_MUGS)]
+        out_of_family_mugs: usize,
     },
     /// Physics-made demonstrations and training samples (Dataset 1 or 2).
     Dataset {
@@ -132,9 +141,17 @@ enum Command {
         /// Gaussian sensor noise on the cloud (m).
         #[arg(long, default_value_t = 0.0)]
         noise_std: f32,
-        /// Crop each cloud to the half facing a random camera.
+        /// Every cloud is one depth camera's view (ray cast, self-occluded),
+        /// as a user's sensor sees the mug; same as `--single-view-fraction 1`.
         #[arg(long)]
         partial_view: bool,
+        /// Fraction of clouds that are a single camera view; the rest are the
+        /// whole surface (a mix for training).
+        #[arg(long, value_parser = fraction, conflicts_with = "partial_view")]
+        single_view_fraction: Option<f32>,
+        /// Fraction of flying-pixel outliers in a single view.
+        #[arg(long, default_value_t = 0.0, value_parser = fraction)]
+        outliers: f32,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -252,6 +269,7 @@ fn main() -> ExitCode {
             quick,
             only,
             out,
+            report,
         } => cmd::eval::run(&cmd::eval::Options {
             assets: &assets,
             weights: &weights,
@@ -261,6 +279,7 @@ fn main() -> ExitCode {
             quick,
             only,
             out: &out,
+            report: report.as_deref(),
         }),
         Command::Plan {
             assets,
@@ -290,7 +309,8 @@ fn main() -> ExitCode {
             seed,
             train_mugs,
             unseen_mugs,
-        } => cmd::assets::run(&out, seed, train_mugs, unseen_mugs),
+            out_of_family_mugs,
+        } => cmd::assets::run(&out, seed, train_mugs, unseen_mugs, out_of_family_mugs),
         Command::Dataset {
             assets,
             out,
@@ -301,6 +321,8 @@ fn main() -> ExitCode {
             points,
             noise_std,
             partial_view,
+            single_view_fraction,
+            outliers,
             threads,
             quiet,
         } => {
@@ -316,7 +338,8 @@ fn main() -> ExitCode {
                 cloud: lhgd::dataset::samples::CloudOptions {
                     points,
                     noise_std,
-                    partial_view,
+                    single_view: single_view_fraction.unwrap_or(if partial_view { 1.0 } else { 0.0 }),
+                    outliers,
                 },
                 quiet,
             })
@@ -410,5 +433,15 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// A clap value parser for a fraction in [0, 1].
+fn fraction(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|e| format!("`{s}` is not a number: {e}"))?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a fraction in [0, 1]"))
     }
 }

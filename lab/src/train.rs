@@ -25,6 +25,7 @@ use lhgd_engine::model::{
     self, Denoiser, DenoiserConfig, ModelKind, Sampler, TrainedConfig, cloud_tensor, resample,
 };
 use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::scene::mug::MugSplit;
 use lhgd_engine::schedule::{HybridScheduler, SchedulerConfig};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
@@ -89,10 +90,53 @@ fn demo_is_validation(mug: &str, rack: &str, goal: &[Real; 7]) -> bool {
     h.is_multiple_of(10)
 }
 
-fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<Item>)> {
+/// A stable digest of a mug's identity and shape (FNV-1a over its id and
+/// generator parameters, or its mesh when it has none): what `config.json`
+/// records per training mug, so a later asset set that reuses an id for
+/// another mug cannot hide a leak, and `lhgd eval` can refuse one.
+pub fn mug_digest(m: &lhgd_engine::scene::Mug) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    eat(m.meta.id.as_bytes());
+    match &m.meta.params {
+        Some(p) => eat(serde_json::to_string(p).expect("params serialise").as_bytes()),
+        None => {
+            for v in &m.mesh.vertices {
+                for c in v.to_array() {
+                    eat(&c.to_le_bytes());
+                }
+            }
+        }
+    }
+    format!("{h:016x}")
+}
+
+/// What a model was trained on, for its `config.json` notes.
+#[derive(Debug, Default)]
+struct Provenance {
+    /// Every mug a training or validation sample names: id → [`mug_digest`].
+    mugs: std::collections::BTreeMap<String, String>,
+    /// One entry per dataset file: path, variant, seed, sensor options.
+    datasets: Vec<serde_json::Value>,
+}
+
+fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<Item>, Provenance)> {
     let (mut train, mut val) = (Vec::new(), Vec::new());
+    let mut prov = Provenance::default();
     for p in paths {
         let d = Dataset::read(p)?;
+        prov.datasets.push(serde_json::json!({
+            "path": p.display().to_string(),
+            "variant": d.variant,
+            "seed": d.seed,
+            "demos_per_pair": d.demos_per_pair,
+            "samples_per_demo": d.samples_per_demo,
+            "cloud": d.cloud,
+        }));
         for s in &d.samples {
             let mug = lib
                 .mugs
@@ -101,6 +145,19 @@ fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<I
                 .with_context(|| {
                     format!("{}: sample names mug `{}` not in the assets", p.display(), s.mug)
                 })?;
+            // The held-out guarantee, enforced here as well as in `lhgd dataset`:
+            // a file made elsewhere (an older build, another asset folder, a
+            // hand edit) must not smuggle an unseen or user mug into a model.
+            let split = lib.mugs[mug].meta.split;
+            if split != MugSplit::Train {
+                bail!(
+                    "{}: sample names mug `{}` of the {split:?} split; only training mugs may be \
+                     trained on (held-out mugs must stay unseen to the model). Regenerate the \
+                     dataset with `lhgd dataset`, which uses the training split only",
+                    p.display(),
+                    s.mug
+                );
+            }
             let rack = lib
                 .racks
                 .iter()
@@ -112,6 +169,9 @@ fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<I
                         s.rack
                     )
                 })?;
+            prov.mugs
+                .entry(s.mug.clone())
+                .or_insert_with(|| mug_digest(&lib.mugs[mug]));
             let goal = compose(
                 &inverse(&pose_from_array(s.rack_pose)?),
                 &pose_from_array(s.goal)?,
@@ -136,7 +196,7 @@ fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<I
             paths
         );
     }
-    Ok((train, val))
+    Ok((train, val, prov))
 }
 
 trait DemoKey {
@@ -289,7 +349,7 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
     let table = EmbeddingTable::load(&opts.assets.join("weights/language.json"))?;
-    let (train_items, val_items) = load_items(&lib, &opts.data)?;
+    let (train_items, val_items, provenance) = load_items(&lib, &opts.data)?;
     let (mean, std) = stats(&train_items);
     let cfg = TrainedConfig {
         kind: opts.kind,
@@ -343,6 +403,9 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
     bar.set_prefix(format!("train {:?}", opts.kind).to_lowercase());
     bar.set_position((start_epoch * per_epoch) as u64);
     let d = cfg.net.d_model;
+    // Seconds already trained before a resume, so `loss.csv` and the notes
+    // report the whole run's time.
+    let before = logs.last().map_or(0.0, |l| l.seconds);
     let t0 = Instant::now();
     for epoch in start_epoch..opts.epochs {
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
@@ -382,9 +445,17 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
             train: sum / per_epoch as f64,
             val,
             lr: lr_at(opts, (epoch + 1) * per_epoch - 1, total, per_epoch),
-            seconds: t0.elapsed().as_secs_f64(),
+            seconds: before + t0.elapsed().as_secs_f64(),
         });
         write_csv(&opts.out.join("loss.csv"), &logs)?;
+        if bar.is_hidden() && !opts.quiet {
+            // No terminal (a log file, CI): one line per epoch instead of the bar.
+            let l = logs[logs.len() - 1];
+            eprintln!(
+                "epoch {}/{}: train loss {:.4}, validation loss {:.4}, lr {:.2e}, {:.0} s",
+                l.epoch, opts.epochs, l.train, l.val, l.lr, l.seconds
+            );
+        }
         if (epoch + 1).is_multiple_of(opts.checkpoint_every) || epoch + 1 == opts.epochs {
             let mut c = cfg.clone();
             c.notes = serde_json::json!({ "epoch": epoch + 1 });
@@ -403,6 +474,13 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
         "final_val_loss": last.map(|l| l.val),
         "train_seconds": last.map(|l| l.seconds),
         "seed": opts.seed,
+        "datasets": provenance.datasets,
+        "train_mug_count": provenance.mugs.len(),
+        "train_mug_digests": provenance.mugs,
+        "lr": opts.lr,
+        "batch": opts.batch,
+        "draws": opts.draws,
+        "arbitrary_fraction": opts.arbitrary_fraction,
     });
     model::save(&opts.out, &final_cfg, model.valid())?;
     crate::plot::loss_curve(&logs, &opts.out.join("loss.png"))?;

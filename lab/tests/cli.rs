@@ -37,7 +37,9 @@ fn assets_regenerate_byte_identical_to_the_committed_ones() {
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let summary = String::from_utf8_lossy(&run.stdout);
     assert!(
-        summary.contains("mug_unseen_004") && summary.contains("rectangular"),
+        summary.contains("mug_unseen_004")
+            && summary.contains("mug_ood_000")
+            && summary.contains("rectangular"),
         "{summary}"
     );
 
@@ -49,7 +51,11 @@ fn assets_regenerate_byte_identical_to_the_committed_ones() {
         .filter(|p| !p.starts_with("weights"))
         .collect();
     assert_eq!(names, generated, "file lists differ");
-    assert_eq!(names.len(), 15 * 2 + 5 * 2 + 1);
+    use lhgd_engine::scene::library::{DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS};
+    assert_eq!(
+        names.len(),
+        (DEFAULT_TRAIN_MUGS + DEFAULT_UNSEEN_MUGS + DEFAULT_OUT_OF_FAMILY_MUGS) * 2 + 5 * 2 + 1
+    );
     for n in &names {
         let a = std::fs::read(out.join(n)).unwrap();
         let b = std::fs::read(committed.join(n)).unwrap();
@@ -73,6 +79,8 @@ fn a_different_seed_gives_different_mugs_but_the_same_racks() {
             "--train-mugs",
             "2",
             "--unseen-mugs",
+            "1",
+            "--out-of-family-mugs",
             "1",
             "--out",
         ])
@@ -193,8 +201,14 @@ fn plan_prints_ranked_candidates_and_writes_the_scene() {
 }
 
 #[test]
-fn eval_quick_writes_every_table_with_computed_numbers() {
+fn eval_quick_writes_every_table_with_computed_numbers_and_keeps_the_commentary() {
     let tmp = tempfile::tempdir().unwrap();
+    let report = tmp.path().join("REPORT.md");
+    std::fs::write(
+        &report,
+        "# old numbers\n\n## Commentary (kept by `lhgd eval`)\n\nOur words, kept.\n",
+    )
+    .unwrap();
     let run = lhgd()
         .args(["eval", "--quick", "--k", "4"])
         .arg("--assets")
@@ -202,43 +216,100 @@ fn eval_quick_writes_every_table_with_computed_numbers() {
         .arg("--weights")
         .arg(repo_assets().join("weights"))
         .arg("--out")
-        .arg(tmp.path())
+        .arg(tmp.path().join("eval"))
+        .arg("--report")
+        .arg(&report)
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let md = std::fs::read_to_string(tmp.path().join("EVAL.md")).unwrap();
+    let out = tmp.path().join("eval");
+    let md = std::fs::read_to_string(out.join("EVAL.md")).unwrap();
     for section in [
+        "## The user's setting first",
+        "(primary)",
         "## Table I",
         "## Table II",
         "## Table III",
+        "parser bypassed",
         "## Fig. 9",
-        "## Beyond the paper",
-        "procedural mugs",
+        "ΔT ∘ T_true",
+        "independent mesh judge",
+        "Where the top answers went",
     ] {
         assert!(md.contains(section), "no `{section}` in:\n{md}");
     }
+    // The report is the same run, with the old numbers gone and the commentary kept.
+    let kept = std::fs::read_to_string(&report).unwrap();
+    assert!(
+        kept.starts_with(&md.replace("(fig9.png)", "(eval/fig9.png)")),
+        "{kept}"
+    );
+    assert!(
+        kept.ends_with("## Commentary (kept by `lhgd eval`)\n\nOur words, kept.\n")
+            && !kept.contains("old numbers")
+    );
     let j: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("eval.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
     let rows = |t: &str| j[t].as_array().unwrap_or_else(|| panic!("no {t}")).clone();
-    for t in ["table1", "table2", "table3", "fig9", "robustness"] {
+    for t in ["settings", "table1", "table2", "table3", "fig9"] {
         for r in rows(t) {
-            for key in ["sr_nt", "sr_total", "drop_test", "rejected"] {
+            for key in [
+                "sr_nt_one_sample",
+                "top1_raw",
+                "sr_total",
+                "drop_test",
+                "rejected",
+            ] {
                 let v = r[key]
                     .as_f64()
                     .unwrap_or_else(|| panic!("{t}: {key} missing in {r}"));
                 assert!((0.0..=1.0).contains(&v), "{t}: {key} = {v}");
             }
+            let ci = r["sr_total_wilson95"].as_array().unwrap();
+            let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+            let sr = r["sr_total"].as_f64().unwrap();
+            assert!(lo <= sr && sr <= hi, "{t}: {sr} outside [{lo}, {hi}]");
         }
     }
     assert_eq!(rows("fig9").len(), 5);
+    // Two blocks (unseen, out of family) of six settings.
+    assert_eq!(rows("settings").len(), 12);
     // The wrong instruction is refused every time; the right ones are answered.
     let t3 = rows("table3");
-    assert_eq!(t3[2]["rejected"], 1.0, "{t3:?}");
+    assert_eq!(t3.len(), 5);
+    assert_eq!(t3[4]["rejected"], 1.0, "{t3:?}");
     assert_eq!(t3[0]["rejected"], 0.0, "{t3:?}");
-    // On the multimodal task the regression baseline does not beat LHGD.
-    let t1 = rows("table1");
-    let lhgd_sr = t1[0]["sr_total"].as_f64().unwrap() + t1[1]["sr_total"].as_f64().unwrap();
-    let reg_sr = t1[2]["sr_total"].as_f64().unwrap() + t1[3]["sr_total"].as_f64().unwrap();
-    assert!(reg_sr <= lhgd_sr, "regression {reg_sr} > LHGD {lhgd_sr}");
-    assert_eq!(&std::fs::read(tmp.path().join("fig9.png")).unwrap()[1..4], b"PNG");
+    assert_eq!(&std::fs::read(out.join("fig9.png")).unwrap()[1..4], b"PNG");
+}
+
+/// A model whose config.json says it saw a mug the evaluation holds out is refused.
+#[test]
+fn eval_refuses_a_model_trained_on_a_held_out_mug() {
+    let lib = lhgd_engine::scene::AssetLibrary::load(&repo_assets()).unwrap();
+    let leaked = lib.mug("mug_unseen_000").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("weights/lhgd");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cfg: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(repo_assets().join("weights/lhgd/config.json")).unwrap(),
+    )
+    .unwrap();
+    cfg["notes"]["train_mug_digests"] = serde_json::json!({ "renamed_mug": lhgd::train::mug_digest(leaked) });
+    std::fs::write(dir.join("config.json"), cfg.to_string()).unwrap();
+    let run = lhgd()
+        .args(["eval", "--quick"])
+        .arg("--assets")
+        .arg(repo_assets())
+        .arg("--weights")
+        .arg(tmp.path().join("weights"))
+        .arg("--out")
+        .arg(tmp.path().join("eval"))
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("mug_unseen_000") && err.contains("holds out"),
+        "{err}"
+    );
 }

@@ -17,7 +17,8 @@ fn library() -> AssetLibrary {
     AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap()
 }
 
-/// Two mugs (one seen, one unseen) and two racks: enough to exercise every path quickly.
+/// Two training mugs, one held-out mug and two racks: enough to exercise
+/// every path quickly, the held-out filter included.
 fn small_library() -> AssetLibrary {
     let lib = library();
     AssetLibrary {
@@ -26,6 +27,7 @@ fn small_library() -> AssetLibrary {
         mugs: vec![
             lib.mug("mug_train_003").unwrap().clone(),
             lib.mug("mug_unseen_001").unwrap().clone(),
+            lib.mug("mug_train_006").unwrap().clone(),
         ],
         racks: vec![
             lib.rack("rack_tilt").unwrap().clone(),
@@ -87,7 +89,8 @@ fn same_seed_same_dataset_on_one_or_two_threads() {
     let cloud = CloudOptions {
         points: 256,
         noise_std: 0.001,
-        partial_view: true,
+        single_view: 0.5,
+        outliers: 0.01,
     };
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -99,7 +102,14 @@ fn same_seed_same_dataset_on_one_or_two_threads() {
     let a = run(1);
     let b = run(2);
     assert_eq!(a.to_bytes(), b.to_bytes(), "thread count changed the dataset");
+    // 2 training mugs × 2 racks × 2 hooks × 2 demos: the held-out mug gives none.
     assert_eq!(a.demos.len(), 2 * 2 * 2 * 2, "{:?}", a.reports);
+    assert!(
+        a.demos.iter().all(|d| d.mug != "mug_unseen_001")
+            && a.samples.iter().all(|s| s.mug != "mug_unseen_001")
+            && a.reports.iter().all(|r| r.mug != "mug_unseen_001"),
+        "a held-out mug reached the dataset"
+    );
     assert_eq!(a.samples.len(), a.demos.len() * 3);
     // Dataset 2 holds both hanging sides; every goal passes the success test in its scene.
     let sides: std::collections::HashSet<_> = a.demos.iter().map(|d| d.side).collect();
@@ -176,4 +186,73 @@ fn dataset_file_round_trips_and_rejects_bad_files() {
         .unwrap_err()
         .to_string();
     assert!(missing.contains("nope.lhgd"), "{missing}");
+}
+
+/// Every mug of the committed library that is not in the training split is
+/// absent from a dataset made from the whole library, and `lhgd train`
+/// refuses a dataset file that names one (however the file was made).
+#[test]
+fn held_out_mugs_can_reach_neither_a_dataset_nor_a_model() {
+    use lhgd_engine::scene::mug::MugSplit;
+    let lib = library();
+    let held_out: Vec<&str> = lib
+        .mugs
+        .iter()
+        .filter(|m| m.meta.split != MugSplit::Train)
+        .map(|m| m.meta.id.as_str())
+        .collect();
+    assert!(
+        held_out.len() >= 5,
+        "the library holds held-out mugs: {held_out:?}"
+    );
+    let allowed = lhgd::dataset::training_mugs(&lib);
+    assert!(!allowed.is_empty());
+    for &m in &allowed {
+        assert_eq!(lib.mugs[m].meta.split, MugSplit::Train, "{}", lib.mugs[m].meta.id);
+    }
+    assert_eq!(
+        allowed.len() + held_out.len(),
+        lib.mugs.len(),
+        "every mug is either trained on or held out"
+    );
+
+    // A file that names a held-out mug (made by hand here, as an older build or
+    // another asset folder could have made it) is refused before any training.
+    let mut d = generate(
+        &small_library(),
+        &DemoParams::new(1, Variant::Ds1, 5),
+        1,
+        &CloudOptions::default(),
+        &ProgressBar::hidden(),
+    );
+    d.samples[0].mug = held_out[0].to_string();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dataset.lhgd");
+    d.write(&path).unwrap();
+    let opts = lhgd::train::TrainOptions {
+        data: vec![path],
+        assets: Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets"),
+        out: dir.path().join("model"),
+        kind: lhgd_engine::model::ModelKind::Diffusion,
+        epochs: 1,
+        batch: 4,
+        draws: 1,
+        lr: 1e-3,
+        seed: 0,
+        arbitrary_fraction: 0.1,
+        train_steps: 50,
+        checkpoint_every: 1,
+        resume: false,
+        net: lhgd_engine::model::DenoiserConfig::new(),
+        quiet: true,
+    };
+    let err = lhgd::train::train(&opts).unwrap_err().to_string();
+    assert!(
+        err.contains(held_out[0]) && err.contains("only training mugs may be trained on"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("model/model.bpk").exists(),
+        "nothing was trained"
+    );
 }

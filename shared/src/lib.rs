@@ -147,7 +147,10 @@ impl Status {
     /// lifecycle statuses are; `Internal` is a bug, and the same request is
     /// likely to meet it again (gRPC's INTERNAL is not retried either).
     pub fn is_transient(self) -> bool {
-        matches!(self, Status::Busy | Status::DeadlineExceeded | Status::ShuttingDown)
+        matches!(
+            self,
+            Status::Busy | Status::DeadlineExceeded | Status::ShuttingDown
+        )
     }
 
     /// The name as written in docs/WIRE.md (the variant's name).

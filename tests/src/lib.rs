@@ -22,12 +22,19 @@ pub fn committed_assets() -> PathBuf {
 /// split into trimmed cells (header and separator rows dropped).
 pub fn wire_md_table(heading: &str) -> Vec<Vec<String>> {
     let doc = std::fs::read_to_string(repo_root().join("docs/WIRE.md")).expect("docs/WIRE.md");
-    let at = doc.find(heading).unwrap_or_else(|| panic!("WIRE.md has no `{heading}`"));
+    let at = doc
+        .find(heading)
+        .unwrap_or_else(|| panic!("WIRE.md has no `{heading}`"));
     doc[at..]
         .lines()
         .skip_while(|l| !l.starts_with('|'))
         .take_while(|l| l.starts_with('|'))
         .skip(2)
-        .map(|l| l.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect())
+        .map(|l| {
+            l.trim_matches('|')
+                .split('|')
+                .map(|c| c.trim().to_string())
+                .collect()
+        })
         .collect()
 }

@@ -16,10 +16,19 @@ fn library() -> AssetLibrary {
 }
 
 #[test]
-fn committed_assets_have_the_papers_split() {
+fn committed_assets_have_a_broad_family_and_held_out_splits() {
+    use lhgd_engine::scene::library::{
+        DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS, MIN_OPENING,
+    };
+    use lhgd_engine::scene::mug::MugRegion;
     let lib = library();
-    assert_eq!(lib.split(MugSplit::Train).count(), 10);
-    assert_eq!(lib.split(MugSplit::Unseen).count(), 5);
+    assert!(DEFAULT_TRAIN_MUGS >= 200 && DEFAULT_UNSEEN_MUGS >= 20 && DEFAULT_OUT_OF_FAMILY_MUGS >= 5);
+    assert_eq!(lib.split(MugSplit::Train).count(), DEFAULT_TRAIN_MUGS);
+    assert_eq!(lib.split(MugSplit::Unseen).count(), DEFAULT_UNSEEN_MUGS);
+    assert_eq!(
+        lib.split(MugSplit::OutOfFamily).count(),
+        DEFAULT_OUT_OF_FAMILY_MUGS
+    );
     let labels: Vec<Vec<&str>> = lib
         .racks
         .iter()
@@ -44,31 +53,59 @@ fn committed_assets_have_the_papers_split() {
         let o = m.meta.handle_opening.expect("procedural mugs have an opening");
         // Every handle must admit the thickest rod (the 12×8 mm bar: 7.2 mm bounding radius).
         assert!(
-            o.clearance > 0.0075,
+            o.clearance >= MIN_OPENING,
             "{}: opening clearance {} m",
             m.meta.id,
             o.clearance
         );
+        let p = m.meta.params.as_ref().unwrap();
+        let in_family = MugRegion::FAMILY.contains_body(p);
+        match m.meta.split {
+            MugSplit::Train | MugSplit::Unseen => assert!(in_family, "{}: {p:?}", m.meta.id),
+            MugSplit::OutOfFamily => assert!(!in_family, "{} is inside the family: {p:?}", m.meta.id),
+            MugSplit::User => unreachable!("no user mugs are committed"),
+        }
     }
-    // The unseen region is disjoint from the training one in radius.
-    let max_train = lib
+    // The family is broad: the training mugs span most of its ranges, handles
+    // low on the body as well as near the rim, openings narrow and wide.
+    let train: Vec<_> = lib
         .split(MugSplit::Train)
-        .map(|m| m.meta.params.as_ref().unwrap().radius)
-        .fold(0.0, f32::max);
-    let min_unseen = lib
-        .split(MugSplit::Unseen)
-        .map(|m| m.meta.params.as_ref().unwrap().radius)
-        .fold(1.0, f32::min);
-    assert!(
-        max_train < min_unseen,
-        "train radius up to {max_train}, unseen from {min_unseen}"
-    );
+        .map(|m| (m.meta.params.clone().unwrap(), m.meta.handle_opening.unwrap()))
+        .collect();
+    let span = |f: &dyn Fn(
+        &(
+            lhgd_engine::scene::mug::MugParams,
+            lhgd_engine::scene::asset::HandleOpening,
+        ),
+    ) -> f32| {
+        let v: Vec<f32> = train.iter().map(f).collect();
+        (
+            v.iter().copied().fold(f32::INFINITY, f32::min),
+            v.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+        )
+    };
+    let (r0, r1) = span(&|(p, _)| p.radius);
+    let (h0, h1) = span(&|(p, _)| p.height);
+    let (z0, z1) = span(&|(_, o)| o.centre[2]);
+    let (c0, c1) = span(&|(_, o)| o.clearance);
+    assert!(r0 < 0.031 && r1 > 0.052, "radius {r0}..{r1}");
+    assert!(h0 < 0.070 && h1 > 0.140, "height {h0}..{h1}");
+    // The lowest opening sits one clearance plus a tube above the floor (≈ 2.5 cm).
+    assert!(z0 < 0.030 && z1 > 0.100, "opening height {z0}..{z1}");
+    assert!(c0 < 0.009 && c1 > 0.013, "opening clearance {c0}..{c1}");
 }
 
 #[test]
 fn loaded_assets_equal_freshly_generated_ones() {
     let lib = library();
-    let fresh = AssetLibrary::generate(lib.seed, 10, 5).unwrap();
+    let fresh = AssetLibrary::generate(
+        lib.seed,
+        lib.split(MugSplit::Train).count(),
+        lib.split(MugSplit::Unseen).count(),
+        lib.split(MugSplit::OutOfFamily).count(),
+    )
+    .unwrap();
+    assert_eq!(fresh.mugs.len(), lib.mugs.len());
     for (a, b) in lib.mugs.iter().zip(&fresh.mugs) {
         assert_eq!(a.meta, b.meta, "{}", a.meta.id);
         // The OBJ reader renumbers vertices; the geometry is what must agree.
@@ -94,8 +131,13 @@ fn every_mug_hangs_on_every_hook_from_disk() {
     for mug in &lib.mugs {
         for rack in &lib.racks {
             for hook in 0..rack.hooks.len() {
+                // Far enough along the rod that a wide body clears the post
+                // (the rule of the dataset's threaded starts).
+                let p = mug.meta.params.as_ref().unwrap();
+                let clear = (p.radius.max(p.top_radius()) + 0.008) / rack.hooks[hook].length();
+                let s = clear.clamp(0.6, 0.9);
                 for side in [HangSide::Left, HangSide::Right] {
-                    let local = hang_pose(mug, rack, hook, side, 0.6).unwrap();
+                    let local = hang_pose(mug, rack, hook, side, s).unwrap();
                     let v = verdict(mug, &compose(&rack_pose, &local), rack, &rack_pose);
                     assert!(
                         v.success && v.hook == Some(hook),
@@ -109,7 +151,7 @@ fn every_mug_hangs_on_every_hook_from_disk() {
             }
         }
     }
-    assert_eq!(checked, 15 * 5 * 2 * 2);
+    assert_eq!(checked, lib.mugs.len() * 5 * 2 * 2);
 }
 
 #[test]

@@ -239,7 +239,10 @@ fn a_panic_stays_its_requests_own(tag: &str, flag: &str) -> String {
             other => panic!("expected Internal, got {other:?}"),
         }
         let got = mate.wait(&b).expect("the batch mate is answered");
-        assert_eq!(got.candidates, alone.candidates, "the batch mate's answer changed");
+        assert_eq!(
+            got.candidates, alone.candidates,
+            "the batch mate's answer changed"
+        );
     }
     drop((a, b));
     let log = stop(d);
@@ -250,13 +253,19 @@ fn a_panic_stays_its_requests_own(tag: &str, flag: &str) -> String {
 #[test]
 fn a_panic_escaping_the_pipeline_answers_only_its_request_internal() {
     let log = a_panic_stays_its_requests_own("panic", "--inject-panic-seed");
-    assert!(log.contains("re-planning each request of the batch alone"), "{log}");
+    assert!(
+        log.contains("re-planning each request of the batch alone"),
+        "{log}"
+    );
 }
 
 #[test]
 fn a_panic_in_one_requests_gdc_answers_only_that_request_internal() {
     let log = a_panic_stays_its_requests_own("gdcpanic", "--inject-gdc-panic-seed");
-    assert!(!log.contains("re-planning"), "the pipeline itself contains it: {log}");
+    assert!(
+        !log.contains("re-planning"),
+        "the pipeline itself contains it: {log}"
+    );
     assert!(log.contains("panic in this request's GDC"), "{log}");
 }
 
@@ -281,15 +290,26 @@ fn an_unknown_listener_id_is_rejected_and_its_answer_still_wakes_the_client() {
     let mut h = q.header(99).unwrap();
     h.set_listener(0x0bad_1d);
     let r = client.send_header(h, &q.cloud).expect("an answer, not a timeout");
-    assert_eq!(r.status(), Some(lhgd_client::Status::BadParameter), "{}", r.message());
+    assert_eq!(
+        r.status(),
+        Some(lhgd_client::Status::BadParameter),
+        "{}",
+        r.message()
+    );
     assert!(r.message().contains("listener_id"), "{}", r.message());
+    // The wake-up follows the answer, which the client may find first: wait
+    // for it, bounded.
     assert!(
-        bystander.try_wait(|_| {}).unwrap() > 0,
+        bystander.timed_wait(|_| {}, Duration::from_secs(10)).unwrap() > 0,
         "the rejection of an unknown listener id woke no listener"
     );
     // A known id wakes its own listener only: the bystander stays asleep.
     client.plan(&q).expect("a valid request is served");
-    assert_eq!(bystander.try_wait(|_| {}).unwrap(), 0, "a targeted wake-up reached a bystander");
+    assert_eq!(
+        bystander.try_wait(|_| {}).unwrap(),
+        0,
+        "a targeted wake-up reached a bystander"
+    );
     // Release every port first: stop() checks that no service is left behind.
     drop(bystander);
     drop(node);

@@ -124,7 +124,11 @@ fn arbitrary_query(rng: &mut ChaCha8Rng) -> GoalQuery {
     let mut q = valid_query();
     let mug = ["mug_train_000", "mug_unseen_001", "mug_train_004"][rng.random_range(0..3)];
     let at = pose(random_rotation(rng), Vec3::new(0.25, 0.1, 0.05));
-    let n = if rng.random_bool(p) { [0, 10, 63][rng.random_range(0..3)] } else { rng.random_range(64..900) };
+    let n = if rng.random_bool(p) {
+        [0, 10, 63][rng.random_range(0..3)]
+    } else {
+        rng.random_range(64..900)
+    };
     q.cloud = mug_cloud(mug, &at, n.max(1), rng.next_u64());
     q.cloud.truncate(n);
     match rng.random_range(0..10) {
@@ -132,9 +136,10 @@ fn arbitrary_query(rng: &mut ChaCha8Rng) -> GoalQuery {
         0 => q.cloud.iter_mut().for_each(|x| *x = at.translation),
         1 => {
             let len = q.cloud.len().max(1) as f32;
-            q.cloud.iter_mut().enumerate().for_each(|(i, x)| {
-                *x = at.translation + Vec3::X * (0.99 * i as f32 / len - 0.495)
-            })
+            q.cloud
+                .iter_mut()
+                .enumerate()
+                .for_each(|(i, x)| *x = at.translation + Vec3::X * (0.99 * i as f32 / len - 0.495))
         }
         2 => q.cloud.iter_mut().for_each(|x| x.z += 1e-40),
         _ => {}
@@ -166,16 +171,28 @@ fn arbitrary_query(rng: &mut ChaCha8Rng) -> GoalQuery {
         None
     } else {
         // In bounds: the stated pose up to 0.9 m off the cloud.
-        let off = if rng.random_bool(0.2) { Vec3::Y * rng.random_range(0.0..0.9) } else { Vec3::ZERO };
+        let off = if rng.random_bool(0.2) {
+            Vec3::Y * rng.random_range(0.0..0.9)
+        } else {
+            Vec3::ZERO
+        };
         Some(wild_pose(rng, pose(at.rotation, at.translation + off)))
     };
     q.rack_pose = if rng.random_bool(0.3) {
-        pose(random_rotation(rng), Vec3::new(rng.random_range(-90.0..90.0), 0.0, 0.0))
+        pose(
+            random_rotation(rng),
+            Vec3::new(rng.random_range(-90.0..90.0), 0.0, 0.0),
+        )
     } else {
         q.rack_pose
     };
     q.rack_pose = wild_pose(rng, q.rack_pose);
-    q.rack = if rng.random_bool(p) { "rack_nope" } else { ["rack_height", "rack_curve"][rng.random_range(0..2)] }.into();
+    q.rack = if rng.random_bool(p) {
+        "rack_nope"
+    } else {
+        ["rack_height", "rack_curve"][rng.random_range(0..2)]
+    }
+    .into();
     q.known_mug = match rng.random_range(0..4) {
         0 => Some("mug_train_000".into()),
         1 => Some(mug.into()),
@@ -192,8 +209,16 @@ fn arbitrary_query(rng: &mut ChaCha8Rng) -> GoalQuery {
         6 => Instruction::Embedding(pipeline().table.get("higher").unwrap().to_vec()),
         _ => Instruction::Text("place the mug on the higher rack".into()),
     };
-    q.k = if rng.random_bool(p) { [0, 9, 10_000][rng.random_range(0..3)] } else { rng.random_range(1..=8) };
-    q.seed = if rng.random_bool(0.1) { PANIC_SEED } else { rng.next_u64() };
+    q.k = if rng.random_bool(p) {
+        [0, 9, 10_000][rng.random_range(0..3)]
+    } else {
+        rng.random_range(1..=8)
+    };
+    q.seed = if rng.random_bool(0.1) {
+        PANIC_SEED
+    } else {
+        rng.next_u64()
+    };
     q.skip_gdc = rng.random_bool(0.2);
     q.deadline = match rng.random_range(0..10) {
         0 => Some(Instant::now()),
@@ -222,9 +247,17 @@ fn batch_mates_never_change_an_answer() {
         let r = arbitrary_query(&mut rng);
         // V after R, or before it: its rows sit at either end of the batch.
         let v_first = rng.random_bool(0.5);
-        let batch = if v_first { vec![v.clone(), r.clone()] } else { vec![r.clone(), v.clone()] };
+        let batch = if v_first {
+            vec![v.clone(), r.clone()]
+        } else {
+            vec![r.clone(), v.clone()]
+        };
         let out = pipeline().plan(&batch);
-        let (got_v, got_r) = if v_first { (&out[0], &out[1]) } else { (&out[1], &out[0]) };
+        let (got_v, got_r) = if v_first {
+            (&out[0], &out[1])
+        } else {
+            (&out[1], &out[0])
+        };
         *statuses
             .entry(got_r.as_ref().map_or_else(|e| e.status().name(), |_| "Ok"))
             .or_default() += 1;
@@ -251,7 +284,11 @@ fn a_panic_in_one_querys_gdc_answers_that_query_internal_and_no_other() {
     };
     let out = pipeline().plan(&[bad, v.clone(), v]);
     assert_eq!(out[0].as_ref().unwrap_err().status(), Status::Internal);
-    assert!(out[0].as_ref().unwrap_err().to_string().contains("panic"), "{:?}", out[0]);
+    assert!(
+        out[0].as_ref().unwrap_err().to_string().contains("panic"),
+        "{:?}",
+        out[0]
+    );
     assert_eq!(&bits(&out[1]), alone());
     assert_eq!(&bits(&out[2]), alone());
 }
@@ -282,7 +319,11 @@ fn finite_extremes_are_out_of_workspace_even_in_process() {
     millimetres.cloud.iter_mut().for_each(|p| *p *= 1000.0);
     let out = pipeline().plan(&[far, huge_pose, wide, millimetres, valid_query()]);
     for (i, r) in out[..4].iter().enumerate() {
-        assert_eq!(r.as_ref().unwrap_err().status(), Status::OutOfWorkspace, "query {i}: {r:?}");
+        assert_eq!(
+            r.as_ref().unwrap_err().status(),
+            Status::OutOfWorkspace,
+            "query {i}: {r:?}"
+        );
     }
     assert_eq!(&bits(&out[4]), alone());
 }

@@ -78,7 +78,16 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
                 Path::new(CLIENT),
                 &args(
                     &service,
-                    &["--mode", "mixed", "--requests", "10200", "--valid-every", "51", "--seed", "3"],
+                    &[
+                        "--mode",
+                        "mixed",
+                        "--requests",
+                        "10200",
+                        "--valid-every",
+                        "51",
+                        "--seed",
+                        "3",
+                    ],
                 ),
                 Duration::from_secs(600),
             )
@@ -119,7 +128,11 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
         .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
         .collect();
     received.insert("Ok".into(), 300);
-    assert_eq!(daemon_counts(&log), received, "daemon counters vs answers received");
+    assert_eq!(
+        daemon_counts(&log),
+        received,
+        "daemon counters vs answers received"
+    );
     assert!(!received.contains_key("Internal"), "{received:?}");
     // Rejections are logged rate-limited, not one line each.
     let lines = log.lines().filter(|l| l.contains("rejected:")).count();
@@ -250,7 +263,10 @@ fn a_full_queue_answers_busy_and_serves_the_rest() {
         total_busy += busy;
     }
     eprintln!("overload (queue_bound 4, max_batch 1): {}", figure.join("; "));
-    assert!(total_busy > 0, "no Busy with 16 in flight against queue_bound = 4");
+    assert!(
+        total_busy > 0,
+        "no Busy with 16 in flight against queue_bound = 4"
+    );
     assert!(total_ok >= 5 + 4, "only {total_ok} served");
     drop(clients);
     let log = stop(d);

@@ -36,7 +36,12 @@ fn the_status_table_lists_every_status_with_its_code_and_retry_rule() {
 fn every_conformance_case_is_documented_with_its_status() {
     let rows = wire_md_table("### Which request gets which status");
     let doc: BTreeMap<String, String> = rows.iter().map(|r| (r[0].clone(), r[2].clone())).collect();
-    assert_eq!(doc.len(), Malformation::ALL.len(), "WIRE.md cases: {:?}", doc.keys());
+    assert_eq!(
+        doc.len(),
+        Malformation::ALL.len(),
+        "WIRE.md cases: {:?}",
+        doc.keys()
+    );
     for m in Malformation::ALL {
         let name = format!("{m:?}");
         let status = doc

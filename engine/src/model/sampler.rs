@@ -104,13 +104,18 @@ impl Sampler {
         let context = Tensor::cat(vec![m, rack_token.clone(), l], 0);
         // Checked here so that a request whose cloud overflows the encoder
         // never enters the shared diffusion batch.
-        let values: Vec<f32> = context
-            .clone()
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|_| ModelError::NonFiniteOutput { stage: "context tokens" })?;
+        let values: Vec<f32> =
+            context
+                .clone()
+                .into_data()
+                .try_to_vec::<f32>()
+                .map_err(|_| ModelError::NonFiniteOutput {
+                    stage: "context tokens",
+                })?;
         if values.iter().any(|v| !v.is_finite()) {
-            return Err(ModelError::NonFiniteOutput { stage: "context tokens" });
+            return Err(ModelError::NonFiniteOutput {
+                stage: "context tokens",
+            });
         }
         Ok(Prepared {
             context,

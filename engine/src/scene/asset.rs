@@ -16,6 +16,7 @@ use crate::scene::SceneError;
 use crate::scene::mesh::TriMesh;
 use crate::scene::mug::{MugParams, MugSplit};
 use crate::scene::rack::{RackParams, Section};
+use crate::scene::sensor::RayMesh;
 use crate::scene::solid::{ConvexPart, Solid, VoxelGrid};
 
 /// Version of the JSON metadata layout. Bump on any incompatible change.
@@ -181,6 +182,9 @@ pub struct Mug {
     pub voxels: VoxelGrid,
     /// `None` only for a user's mug imported without a handle loop.
     pub handle: Option<HandleLoop>,
+    /// The mesh's ray-casting BVH, built once: what a depth camera sees of it
+    /// ([`crate::scene::sensor`]). Shared, since clones of a mug share a mesh.
+    pub rays: std::sync::Arc<RayMesh>,
 }
 
 /// A hook ready for queries.
@@ -404,12 +408,17 @@ impl Mug {
         let solid = build_solid(&meta.parts, path)?;
         let voxels = solid.voxelize(VOXEL_CELL);
         let handle = (!optional).then(|| HandleLoop::new(meta.handle_loop.iter().map(to_vec).collect()));
+        let rays = RayMesh::new(&mesh).map_err(|e| SceneError::Obj {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         Ok(Mug {
             meta,
             mesh,
             solid,
             voxels,
             handle,
+            rays: std::sync::Arc::new(rays),
         })
     }
 

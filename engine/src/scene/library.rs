@@ -14,14 +14,20 @@ use crate::scene::asset::{ASSET_FORMAT, Mug, Rack, write_file};
 use crate::scene::mug::{HandleShape, MugRegion, MugSplit};
 use crate::scene::rack::standard_racks;
 
-/// The paper's protocol: 10 training mugs, 5 unseen test mugs.
-pub const DEFAULT_TRAIN_MUGS: usize = 10;
-pub const DEFAULT_UNSEEN_MUGS: usize = 5;
+/// The committed library: a broad family of training mugs, unseen instances
+/// of that family (≥ 20), and out-of-family mugs (≥ 5), all procedural.
+pub const DEFAULT_TRAIN_MUGS: usize = 200;
+pub const DEFAULT_UNSEEN_MUGS: usize = 24;
+pub const DEFAULT_OUT_OF_FAMILY_MUGS: usize = 6;
 /// Default generator seed of the committed `assets/`.
 pub const DEFAULT_SEED: u64 = 2024;
 
-/// RNG stream offset of unseen mugs, so adding training mugs never changes them.
+/// RNG stream offsets of the held-out splits, so adding training mugs never
+/// changes them (and no two splits share a stream).
 const UNSEEN_STREAM: u64 = 1 << 32;
+const OUT_OF_FAMILY_STREAM: u64 = 2 << 32;
+/// Draws per mug before giving up on a handle that admits the thickest rod.
+const MAX_DRAWS: usize = 16;
 
 /// `index.json`: what the folder holds and how it was made.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -54,34 +60,66 @@ pub fn mug_id(split: MugSplit, i: usize) -> String {
     match split {
         MugSplit::Train => format!("mug_train_{i:03}"),
         MugSplit::Unseen => format!("mug_unseen_{i:03}"),
+        MugSplit::OutOfFamily => format!("mug_ood_{i:03}"),
         MugSplit::User => format!("mug_user_{i:03}"),
     }
 }
 
 /// Generate one procedural mug of a split. Each mug has its own RNG stream of
 /// the seed, so mug `i` is the same whatever the number of mugs generated.
+/// Parameters are redrawn (from the same stream) until the handle opening
+/// admits the thickest rod, so every mug is hangable on every hook.
 pub fn generate_mug(seed: u64, split: MugSplit, i: usize) -> Result<Mug, SceneError> {
     let (region, stream) = match split {
-        MugSplit::Unseen => (MugRegion::UNSEEN, UNSEEN_STREAM + i as u64),
-        _ => (MugRegion::TRAIN, i as u64),
+        MugSplit::Unseen => (&MugRegion::FAMILY, UNSEEN_STREAM + i as u64),
+        MugSplit::OutOfFamily => (
+            &MugRegion::OUT_OF_FAMILY[i % MugRegion::OUT_OF_FAMILY.len()],
+            OUT_OF_FAMILY_STREAM + i as u64,
+        ),
+        _ => (&MugRegion::FAMILY, i as u64),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(stream);
     let shape = HandleShape::ALL[i % HandleShape::ALL.len()];
-    let params = region.sample(shape, &mut rng);
-    Mug::generate(&mug_id(split, i), split, &params)
+    let mut last = None;
+    for _ in 0..MAX_DRAWS {
+        let params = region.sample(shape, &mut rng);
+        let mug = Mug::generate(&mug_id(split, i), split, &params)?;
+        if mug
+            .meta
+            .handle_opening
+            .is_some_and(|o| o.clearance >= MIN_OPENING)
+        {
+            return Ok(mug);
+        }
+        last = Some(mug);
+    }
+    Ok(last.expect("MAX_DRAWS > 0"))
 }
 
+/// The opening every generated mug has at least (the 12 × 8 mm bar's 7.2 mm
+/// bounding radius plus a margin).
+pub const MIN_OPENING: crate::geometry::Real = 0.0075;
+
 impl AssetLibrary {
-    /// Generate the standard set in memory (no files).
-    pub fn generate(seed: u64, train: usize, unseen: usize) -> Result<AssetLibrary, SceneError> {
-        let mut mugs = Vec::with_capacity(train + unseen);
-        for i in 0..train {
-            mugs.push(generate_mug(seed, MugSplit::Train, i)?);
-        }
-        for i in 0..unseen {
-            mugs.push(generate_mug(seed, MugSplit::Unseen, i)?);
-        }
+    /// Generate the standard set in memory (no files), mugs in parallel
+    /// (each from its own stream, so the result is the same on any thread count).
+    pub fn generate(
+        seed: u64,
+        train: usize,
+        unseen: usize,
+        out_of_family: usize,
+    ) -> Result<AssetLibrary, SceneError> {
+        use rayon::prelude::*;
+        let which: Vec<(MugSplit, usize)> = (0..train)
+            .map(|i| (MugSplit::Train, i))
+            .chain((0..unseen).map(|i| (MugSplit::Unseen, i)))
+            .chain((0..out_of_family).map(|i| (MugSplit::OutOfFamily, i)))
+            .collect();
+        let mugs = which
+            .par_iter()
+            .map(|&(split, i)| generate_mug(seed, split, i))
+            .collect::<Result<Vec<_>, _>>()?;
         let racks = standard_racks()
             .iter()
             .map(Rack::generate)
@@ -148,9 +186,12 @@ impl AssetLibrary {
                 expected: ASSET_FORMAT,
             });
         }
+        // In parallel: a library holds hundreds of mugs, each a mesh, a solid,
+        // a voxel grid and a ray-casting BVH to build.
+        use rayon::prelude::*;
         let mugs = index
             .mugs
-            .iter()
+            .par_iter()
             .map(|e| Mug::load(&root.join("mugs").join(format!("{}.json", e.id))))
             .collect::<Result<Vec<_>, _>>()?;
         let racks = index

@@ -1,6 +1,7 @@
 //! Scene assets: procedural mugs and racks, their files, and the success test.
 //!
 //! - [`mesh`]: triangle meshes, OBJ, sampling, watertightness.
+//! - [`sensor`]: one depth camera's view of a mesh (ray cast, self-occluded).
 //! - [`solid`]: convex-part solids, exact overlap, voxel grids.
 //! - [`mug`], [`rack`]: the procedural families (parameters → geometry).
 //! - [`asset`]: the on-disk format (OBJ + JSON) and the loaded, query-ready assets.
@@ -13,6 +14,7 @@ pub mod library;
 pub mod mesh;
 pub mod mug;
 pub mod rack;
+pub mod sensor;
 pub mod solid;
 pub mod success;
 

@@ -78,63 +78,137 @@ pub struct MugParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MugSplit {
-    /// Drawn from the training region of the parameter space.
+    /// Drawn from the family; the only split a dataset may be made from.
     Train,
-    /// Drawn from the held-out region: never seen in training.
+    /// New instances of the same family (the paper's sense of "unseen"):
+    /// never trained on.
     Unseen,
+    /// Drawn from regions outside the family (squat and wide, tall and
+    /// narrow, thick-handled): never trained on, reported apart.
+    OutOfFamily,
     /// A user's own OBJ.
     User,
+}
+
+impl MugSplit {
+    pub fn name(self) -> &'static str {
+        match self {
+            MugSplit::Train => "train",
+            MugSplit::Unseen => "unseen",
+            MugSplit::OutOfFamily => "out_of_family",
+            MugSplit::User => "user",
+        }
+    }
 }
 
 /// A closed interval of a parameter.
 type Range = (Real, Real);
 
-/// A region of the mug parameter space. The training and unseen regions are
-/// disjoint in radius, height, taper and handle reach, so "unseen" mugs are
-/// new shapes, not new samples of the same distribution.
+/// A region of the mug parameter space. The handle is specified by what a
+/// hook meets — the free opening (`clearance`, radius of the largest free
+/// disk inside the loop) and the tube thickness — and placed anywhere from
+/// low on the body to the rim; reach and span follow from them.
 #[derive(Debug, Clone)]
 pub struct MugRegion {
     pub radius: Range,
     pub height: Range,
     pub wall: Range,
+    /// Top outer radius ÷ bottom outer radius: < 1 narrows, > 1 flares.
     pub taper: Range,
-    pub handle_reach: Range,
-    pub handle_span_frac: Range,
+    /// Target radius of the free disk in the handle opening (m).
+    pub clearance: Range,
     pub handle_radius: Range,
+    /// Handle span ÷ the smallest span that keeps the opening's target.
+    pub span_factor: Range,
+    /// Where the handle sits in its feasible band: 0 = lowest, 1 = at the rim.
+    pub placement: Range,
 }
 
-impl MugRegion {
-    pub const TRAIN: MugRegion = MugRegion {
-        radius: (0.034, 0.042),
-        height: (0.085, 0.105),
-        wall: (0.0035, 0.0055),
-        taper: (1.0, 1.12),
-        handle_reach: (0.022, 0.029),
-        handle_span_frac: (0.50, 0.62),
-        handle_radius: (0.0040, 0.0050),
-    };
-    pub const UNSEEN: MugRegion = MugRegion {
-        radius: (0.044, 0.050),
-        height: (0.070, 0.082),
-        wall: (0.0055, 0.0070),
-        taper: (0.88, 0.97),
-        handle_reach: (0.030, 0.035),
-        handle_span_frac: (0.62, 0.70),
-        handle_radius: (0.0050, 0.0058),
-    };
+/// Smallest target clearance: the thickest rod of the standard racks (a
+/// 12 × 8 mm bar) has a 7.2 mm bounding radius.
+pub const MIN_CLEARANCE: Real = 0.0078;
 
-    /// Draw a mug's parameters from this region.
+impl MugRegion {
+    /// The family every training mug and every unseen instance is drawn from.
+    pub const FAMILY: MugRegion = MugRegion {
+        radius: (0.028, 0.055),
+        height: (0.060, 0.150),
+        wall: (0.0025, 0.0070),
+        taper: (0.85, 1.20),
+        clearance: (MIN_CLEARANCE, 0.015),
+        handle_radius: (0.0035, 0.0065),
+        span_factor: (1.0, 1.5),
+        placement: (0.0, 1.0),
+    };
+    /// Out-of-family regions, each disjoint from [`MugRegion::FAMILY`] in at
+    /// least one parameter (cycled by mug index).
+    pub const OUT_OF_FAMILY: [MugRegion; 3] = [
+        // Squat and wide (a soup mug): radius and height both outside.
+        MugRegion {
+            radius: (0.058, 0.066),
+            height: (0.050, 0.057),
+            wall: (0.0035, 0.0060),
+            taper: (0.95, 1.15),
+            clearance: (MIN_CLEARANCE, 0.010),
+            handle_radius: (0.0035, 0.0045),
+            span_factor: (1.0, 1.1),
+            placement: (0.3, 1.0),
+        },
+        // Tall and narrow (a latte glass with a handle).
+        MugRegion {
+            radius: (0.024, 0.027),
+            height: (0.155, 0.175),
+            wall: (0.0025, 0.0040),
+            taper: (1.0, 1.15),
+            clearance: (0.009, 0.014),
+            handle_radius: (0.0040, 0.0060),
+            span_factor: (1.2, 1.6),
+            placement: (0.2, 0.9),
+        },
+        // A thick tube around a wide opening (a children's or camping mug).
+        MugRegion {
+            radius: (0.035, 0.050),
+            height: (0.080, 0.120),
+            wall: (0.0040, 0.0070),
+            taper: (0.90, 1.10),
+            clearance: (0.0155, 0.018),
+            handle_radius: (0.0070, 0.0085),
+            span_factor: (1.0, 1.2),
+            placement: (0.0, 1.0),
+        },
+    ];
+
+    /// Draw a mug's parameters from this region. The handle's span is shrunk
+    /// (and with it the clearance target) only where the body is too short for it.
     pub fn sample<R: Rng + ?Sized>(&self, shape: HandleShape, rng: &mut R) -> MugParams {
         let mut u = |r: Range| rng.random_range(r.0..=r.1);
         let radius = u(self.radius);
         let height = u(self.height);
         let wall = u(self.wall);
         let taper = u(self.taper);
-        let handle_reach = u(self.handle_reach);
-        let span_frac = u(self.handle_span_frac);
-        let handle_radius = u(self.handle_radius);
+        let mut clearance = u(self.clearance);
+        let mut handle_radius = u(self.handle_radius);
+        let span_factor = u(self.span_factor);
+        let placement = u(self.placement);
         let bottom = wall * 1.2;
-        let top = if shape == HandleShape::Offset { 0.90 } else { 0.84 };
+        // The band the handle's centreline may occupy: above the floor, below the rim.
+        let margin = 0.003;
+        let band = |hr: Real| (bottom + hr + margin, height - hr - margin);
+        let min_span = |c: Real, hr: Real| 2.0 * c + 2.0 * hr + 0.004;
+        let (mut lo, mut hi) = band(handle_radius);
+        if min_span(MIN_CLEARANCE, handle_radius) > hi - lo {
+            // A short body: a thinner tube leaves room for the opening.
+            handle_radius = self.handle_radius.0;
+            (lo, hi) = band(handle_radius);
+        }
+        let room = hi - lo;
+        let mut span = (min_span(clearance, handle_radius) * span_factor).min(room);
+        if min_span(clearance, handle_radius) > span {
+            clearance = ((span - 2.0 * handle_radius - 0.004) / 2.0).max(MIN_CLEARANCE);
+            span = span.max(min_span(clearance, handle_radius).min(room));
+        }
+        let handle_reach = 2.0 * clearance + handle_radius + 0.002;
+        let z_top = lo + span + placement * (room - span).max(0.0);
         // Mass of a ceramic mug (≈2.3 g/cm³) of this wall, rounded to grams.
         let mass = (ceramic_mass(radius, radius * taper, height, wall, bottom) * 1000.0).round() / 1000.0;
         MugParams {
@@ -145,11 +219,22 @@ impl MugRegion {
             taper,
             handle_shape: shape,
             handle_reach,
-            handle_span: span_frac * height,
-            handle_top: top,
+            handle_span: span,
+            handle_top: z_top / height,
             handle_radius,
             mass,
         }
+    }
+
+    /// Whether `p` lies inside this region's body ranges (radius, height,
+    /// taper, wall) and handle tube range: the test of "out of family".
+    pub fn contains_body(&self, p: &MugParams) -> bool {
+        let within = |v: Real, r: Range| (r.0..=r.1).contains(&v);
+        within(p.radius, self.radius)
+            && within(p.height, self.height)
+            && within(p.taper, self.taper)
+            && within(p.wall, self.wall)
+            && within(p.handle_radius, self.handle_radius)
     }
 }
 

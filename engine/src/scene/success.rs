@@ -109,9 +109,9 @@ mod tests {
             .enumerate()
             .map(|(i, &shape)| {
                 let region = if i % 2 == 0 {
-                    MugRegion::TRAIN
+                    MugRegion::FAMILY
                 } else {
-                    MugRegion::UNSEEN
+                    MugRegion::OUT_OF_FAMILY[i % 3].clone()
                 };
                 let p = region.sample(shape, &mut rng);
                 Mug::generate(&format!("m{i}"), MugSplit::Train, &p).unwrap()

@@ -4,14 +4,13 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use lhgd_engine::scene::AssetLibrary;
-use lhgd_engine::scene::mug::MugSplit;
 
 use crate::table;
 
-/// Generate `train` + `unseen` mugs and the five racks from `seed`, write them under `out`,
-/// and return the summary table.
-pub fn run(out: &Path, seed: u64, train: usize, unseen: usize) -> Result<String> {
-    let lib = AssetLibrary::generate(seed, train, unseen).context("generating assets")?;
+/// Generate `train` + `unseen` + `out_of_family` mugs and the five racks from
+/// `seed`, write them under `out`, and return the summary table.
+pub fn run(out: &Path, seed: u64, train: usize, unseen: usize, out_of_family: usize) -> Result<String> {
+    let lib = AssetLibrary::generate(seed, train, unseen, out_of_family).context("generating assets")?;
     let files = lib
         .write(out)
         .with_context(|| format!("writing assets to {}", out.display()))?;
@@ -50,12 +49,7 @@ pub fn mug_table(lib: &AssetLibrary) -> String {
         let Some(p) = &m.meta.params else { continue };
         rows.push(vec![
             m.meta.id.clone(),
-            match m.meta.split {
-                MugSplit::Train => "train",
-                MugSplit::Unseen => "unseen",
-                MugSplit::User => "user",
-            }
-            .into(),
+            m.meta.split.name().into(),
             p.handle_shape.name().into(),
             format!("{:.1}", p.radius * 1e3),
             format!("{:.1}", p.height * 1e3),

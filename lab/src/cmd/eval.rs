@@ -1,29 +1,35 @@
 //! `lhgd eval`: the paper's experiments (§VI) over the one engine code path,
-//! `Pipeline::plan` — Tables I–III and Fig. 9, plus the physics drop test,
-//! multi-proposal GDC and robustness rows — as a markdown report, a JSON
-//! file with every number, and PNG plots.
+//! `Pipeline::plan` — Tables I–III and Fig. 9 — judged as the robot would
+//! live them, plus the settings table (sensor, pose, mesh knowledge).
 //!
-//! A trial: a random rack pose and a random initial mug pose (seeded by the
-//! trial), the mug's surface cloud observed there, K candidates planned twice
-//! (raw samples = SR_nt, after GDC = SR_total), the top-ranked candidate
-//! judged by the success test and, after GDC, by the rapier drop test; ε_R,
-//! ε_t to the nearest physics demo of the judged hook(s) in the rack frame.
+//! A trial: a random rack pose and a random true initial mug pose (seeded by
+//! the trial), the mug observed there by the project's one sensor model
+//! (`dataset::samples::observe`), the pipeline asked twice (K raw samples;
+//! K after GDC). The robot applies each answer's ΔT to the *real* mug, so
+//! every verdict judges ΔT ∘ T_true, whatever pose was given or estimated.
+//! Success = the hook threads the handle (crossing test) and the meshes
+//! interpenetrate by ≤ 0.5 mm by the independent mesh judge
+//! ([`crate::judge`]), not the solver's own separating-axis test. The rapier
+//! drop test runs on every top-1 answer, whatever its geometric verdict.
+//! Held-out mugs a model was trained on cannot be evaluated (checked from
+//! each model's `config.json`).
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use burn::prelude::Device;
 use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
 use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::geometry::{
     Pose, Rot, Vec3, compose, geodesic_deg, inverse, pose, pose_from_array, random_rotation, so3_exp,
 };
-use lhgd_engine::language::sentence;
-use lhgd_engine::pipeline::{GoalQuery, Instruction, Pipeline, PipelineConfig};
-use lhgd_engine::scene::success::verdict;
-use lhgd_engine::scene::{AssetLibrary, Mug, Rack};
+use lhgd_engine::language::{ARBITRARY, sentence};
+use lhgd_engine::pipeline::{Candidate, GoalQuery, Instruction, Pipeline, PipelineConfig};
+use lhgd_engine::scene::mug::MugSplit;
+use lhgd_engine::scene::success::{OVERLAP_TOL, hook_through_handle};
+use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, Rack};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -31,60 +37,155 @@ use serde_json::{Value, json};
 
 use crate::dataset::demos::{DemoParams, Variant, demos_for_pair, pair_rng};
 use crate::dataset::samples::{CloudOptions, observe};
+use crate::judge::{MeshSolid, penetration};
 use crate::physics::drop_test;
 use crate::plot::{Chart, Series};
 
 pub struct Options<'a> {
     pub assets: &'a Path,
-    /// Folder with `lhgd/`, `lhgd_ds1/`, `regression/`.
+    /// Folder with `lhgd/`, `lhgd_ds1/`, `regression/` (and, where trained,
+    /// `lhgd_nolang/`, `regression_ds1/`).
     pub weights: &'a Path,
     pub trials: usize,
     pub k: usize,
     pub seed: u64,
     pub quick: bool,
-    /// Experiments to run (`table1,table2,table3,fig9,robustness`); empty = all.
+    /// Experiments to run (`settings,table1,table2,table3,fig9`); empty = all.
     pub only: Vec<String>,
     pub out: &'a Path,
+    /// Also write the report here (e.g. the repository's `EVAL.md`), keeping
+    /// that file's commentary section.
+    pub report: Option<&'a Path>,
 }
 
-/// How the observation of a trial deviates from the simulator's truth.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Observation {
-    /// The true initial mug pose is given (the paper's simulator).
-    TruePose,
-    /// The given pose is off by ±5° and ±5 mm.
+/// The heading that starts the part of a report `lhgd eval` keeps: everything
+/// from this line on is commentary written by people, carried over unchanged.
+pub const COMMENTARY: &str = "## Commentary (kept by `lhgd eval`)";
+
+/// What the cloud of a trial is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Cloud {
+    /// The whole surface, noise-free (the paper's simulator).
+    Full,
+    /// One depth camera's view, 1 mm noise, 1 % flying pixels (a user's sensor).
+    SingleView,
+}
+
+/// What the pipeline is told of the mug's initial pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Given {
+    True,
+    /// Off by 5° about a random axis and 5 mm in a random direction.
     Perturbed,
-    /// No pose given: estimated from the cloud.
-    Withheld,
-    /// 1 mm Gaussian sensor noise and only the half of the mug facing a random view.
-    NoisyPartial,
+    /// Nothing: the pipeline estimates it from the cloud.
+    Estimated,
 }
 
-/// The instructions of a rack (with the hook each must reach) for one experiment.
-type Sentences<'a> = dyn Fn(&Rack, usize) -> Vec<(String, Option<usize>)> + 'a;
+/// Everything a trial's observation depends on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Setting {
+    cloud: Cloud,
+    given: Given,
+    /// The pipeline is given the mug's id, so GDC checks collisions with its
+    /// exact mesh: privileged (a user's mug has no mesh).
+    known_mesh: bool,
+}
+
+/// The user's setting, the primary one: their own mug (no mesh), one camera view, pose given.
+const USER: Setting = Setting {
+    cloud: Cloud::SingleView,
+    given: Given::True,
+    known_mesh: false,
+};
+
+impl Setting {
+    fn label(&self) -> String {
+        let cloud = match self.cloud {
+            Cloud::Full => "full cloud",
+            Cloud::SingleView => "single view + 1 mm noise",
+        };
+        let given = match self.given {
+            Given::True => "pose given",
+            Given::Perturbed => "pose off by 5°/5 mm",
+            Given::Estimated => "pose estimated",
+        };
+        let mesh = if self.known_mesh {
+            "known mesh (privileged)"
+        } else {
+            "unknown mug"
+        };
+        let privileged = if self.cloud == Cloud::Full {
+            " (privileged)"
+        } else {
+            ""
+        };
+        format!("{cloud}{privileged}, {given}, {mesh}")
+    }
+
+    fn cloud_options(&self) -> CloudOptions {
+        match self.cloud {
+            Cloud::Full => CloudOptions::default(),
+            Cloud::SingleView => CloudOptions {
+                noise_std: 0.001,
+                single_view: 1.0,
+                outliers: 0.01,
+                ..CloudOptions::default()
+            },
+        }
+    }
+}
+
+/// The instructions of a rack (text or a raw embedding, with the hook each
+/// must reach; `None` = either) for one experiment.
+type Sentences<'a> = dyn Fn(&Rack) -> Vec<(Instruction, String, Option<usize>)> + 'a;
 
 #[derive(Debug, Clone)]
 struct Trial {
     mug: String,
     rack: String,
-    instruction: String,
-    /// The hook that must be chosen; `None` = either.
+    instruction: Instruction,
+    /// How the instruction reads in the report (and identifies the combination).
+    said: String,
     hook: Option<usize>,
     seed: u64,
-    observation: Observation,
+    setting: Setting,
 }
 
 #[derive(Debug, Clone, Default)]
 struct Outcome {
+    /// The (mug, rack, instruction) combination, for intervals over combinations.
+    combo: (String, String, String),
     rejected: bool,
-    nt: bool,
+    /// One raw sample (no correction, not ranked): the paper's SR_nt.
+    nt_one: bool,
+    /// The top-ranked of K raw samples.
+    nt_top: bool,
+    /// The top candidate after GDC.
     total: bool,
+    /// The top candidate after GDC, released in rapier: still hangs on the right hook.
     drop: bool,
+    /// How far the mug moved while settling (m), when it still hangs.
+    settle: Option<f64>,
     right_hook: bool,
+    /// The hook and side the top candidate threads, if any (mode collapse shows here).
+    threaded: Option<(usize, HangSide)>,
     iterations: f64,
     eps_r: f64,
     eps_t: f64,
     ms: f64,
+}
+
+/// A Wilson 95 % interval for `p` over `n` independent units.
+fn wilson(p: f64, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let z = 1.96f64;
+    let n = n as f64;
+    let d = 1.0 + z * z / n;
+    let c = (p + z * z / (2.0 * n)) / d;
+    let h = z * ((p * (1.0 - p) / n) + z * z / (4.0 * n * n)).sqrt() / d;
+    ((c - h).max(0.0), (c + h).min(1.0))
 }
 
 /// The mean of each metric over trials, as a table row.
@@ -92,15 +193,22 @@ struct Outcome {
 struct Row {
     label: String,
     n: usize,
+    /// Distinct (mug, rack, instruction) combinations: the unit of the intervals.
+    combos: usize,
     sr_nt: f64,
+    nt_top: f64,
     sr_total: f64,
+    ci: (f64, f64),
     drop: f64,
+    settle_mm: f64,
     right_hook: f64,
     t_avg: f64,
     eps_r: f64,
     eps_t: f64,
     rejected: f64,
     ms: f64,
+    /// Top candidates per (hook, side).
+    modes: BTreeMap<String, usize>,
 }
 
 fn summarise(label: &str, o: &[Outcome]) -> Row {
@@ -112,25 +220,43 @@ fn summarise(label: &str, o: &[Outcome]) -> Row {
     };
     // T_avg as the paper: mean correction iterations of the successful trials.
     let succ: Vec<&&Outcome> = answered.iter().filter(|x| x.total).collect();
+    let settled: Vec<f64> = o.iter().filter_map(|x| x.settle).collect();
+    let combos = o.iter().map(|x| &x.combo).collect::<HashSet<_>>().len();
+    let sr_total = frac(&|x| x.total);
+    let mut modes = BTreeMap::new();
+    for x in &answered {
+        let key = match x.threaded {
+            Some((h, side)) => format!("hook {h}, {side:?}"),
+            None => "no hook".into(),
+        };
+        *modes.entry(key).or_insert(0) += 1;
+    }
     Row {
         label: label.into(),
         n,
-        sr_nt: frac(&|x| x.nt),
-        sr_total: frac(&|x| x.total),
+        combos,
+        sr_nt: frac(&|x| x.nt_one),
+        nt_top: frac(&|x| x.nt_top),
+        sr_total,
+        ci: wilson(sr_total, combos),
         drop: frac(&|x| x.drop),
+        settle_mm: settled.iter().sum::<f64>() / settled.len().max(1) as f64 * 1e3,
         right_hook: frac(&|x| x.right_hook),
         t_avg: succ.iter().map(|x| x.iterations).sum::<f64>() / succ.len().max(1) as f64,
         eps_r: mean(&|x| x.eps_r),
         eps_t: mean(&|x| x.eps_t),
         rejected: frac(&|x| x.rejected),
         ms: mean(&|x| x.ms),
+        modes,
     }
 }
 
 fn row_json(r: &Row) -> Value {
-    json!({"label": r.label, "trials": r.n, "sr_nt": r.sr_nt, "sr_total": r.sr_total, "drop_test": r.drop,
-           "right_hook": r.right_hook, "t_avg": r.t_avg, "eps_r_deg": r.eps_r, "eps_t_m": r.eps_t,
-           "rejected": r.rejected, "latency_ms": r.ms})
+    json!({"label": r.label, "trials": r.n, "combinations": r.combos, "sr_nt_one_sample": r.sr_nt,
+           "top1_raw": r.nt_top, "sr_total": r.sr_total, "sr_total_wilson95": [r.ci.0, r.ci.1],
+           "drop_test": r.drop, "settle_mm": r.settle_mm, "right_hook": r.right_hook, "t_avg": r.t_avg,
+           "eps_r_deg": r.eps_r, "eps_t_m": r.eps_t, "rejected": r.rejected, "latency_ms": r.ms,
+           "top1_modes": r.modes})
 }
 
 /// Physics demos (rack frame) per (mug, rack, hook): the ground truth of ε_R, ε_t.
@@ -192,10 +318,44 @@ impl Demos {
     }
 }
 
-fn run_trial(p: &Pipeline, demos: &Demos, t: &Trial, k: usize) -> Outcome {
+/// The independent judge's solids, built once per evaluated mug and rack.
+struct Judges {
+    mugs: HashMap<String, MeshSolid>,
+    racks: HashMap<String, MeshSolid>,
+}
+
+impl Judges {
+    fn build(mugs: &[&Mug], racks: &[&Rack]) -> Judges {
+        Judges {
+            mugs: mugs
+                .par_iter()
+                .map(|m| (m.meta.id.clone(), MeshSolid::of_mug(m)))
+                .collect(),
+            racks: racks
+                .iter()
+                .map(|r| (r.meta.id.clone(), MeshSolid::of_rack(r)))
+                .collect(),
+        }
+    }
+}
+
+/// Which way the mug's opening faces along hook `h` (the dataset's convention).
+fn side_of(goal: &Pose, rack: &Rack, rack_pose: &Pose, h: usize) -> HangSide {
+    let (_, d) = rack.hooks[h].point_at(0.5);
+    crate::dataset::demos::side_of(&compose(&inverse(rack_pose), goal), d)
+}
+
+fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) -> Outcome {
+    let combo = (t.mug.clone(), t.rack.clone(), t.said.clone());
     let assets = &p.assets;
-    let (Ok(mug), Ok(rack)) = (assets.mug(&t.mug), assets.rack(&t.rack)) else {
+    let (Ok(mug), Ok(rack), Some(mug_solid), Some(rack_solid)) = (
+        assets.mug(&t.mug),
+        assets.rack(&t.rack),
+        judges.mugs.get(&t.mug),
+        judges.racks.get(&t.rack),
+    ) else {
         return Outcome {
+            combo,
             rejected: true,
             ..Outcome::default()
         };
@@ -205,7 +365,7 @@ fn run_trial(p: &Pipeline, demos: &Demos, t: &Trial, k: usize) -> Outcome {
         Rot::from_rotation_z(rng.random_range(-3.1..3.1)),
         Vec3::new(rng.random_range(0.4..0.8), rng.random_range(-0.3..0.3), 0.0),
     );
-    let mug_pose = pose(
+    let true_pose = pose(
         random_rotation(&mut rng),
         Vec3::new(
             rng.random_range(0.2..0.4),
@@ -213,39 +373,29 @@ fn run_trial(p: &Pipeline, demos: &Demos, t: &Trial, k: usize) -> Outcome {
             rng.random_range(0.05..0.25),
         ),
     );
-    // The dataset's own sensor model, so the robustness row tests what the
-    // dataset options (`lhgd dataset --noise-std --partial-view`) would train for.
-    let view = CloudOptions {
-        noise_std: if t.observation == Observation::NoisyPartial {
-            0.001
-        } else {
-            0.0
-        },
-        partial_view: t.observation == Observation::NoisyPartial,
-        ..CloudOptions::default()
-    };
-    let cloud: Vec<Vec3> = observe(mug, &mug_pose, &view, &mut rng)
+    let cloud: Vec<Vec3> = observe(mug, &true_pose, &t.setting.cloud_options(), &mut rng)
         .into_iter()
         .map(Vec3::from_array)
         .collect();
-    let given = match t.observation {
-        Observation::TruePose => Some(mug_pose),
-        Observation::Perturbed => {
+    let given = match t.setting.given {
+        Given::True => Some(true_pose),
+        Given::Perturbed => {
             let axis = lhgd_engine::geometry::random_unit_vector(&mut rng);
             let shift = lhgd_engine::geometry::random_unit_vector(&mut rng) * 0.005;
             let turn = pose(so3_exp(axis * 5f32.to_radians()), Vec3::ZERO);
-            let off = compose(&mug_pose, &turn);
+            let off = compose(&true_pose, &turn);
             Some(pose(off.rotation, off.translation + shift))
         }
-        Observation::Withheld => None,
-        Observation::NoisyPartial => Some(mug_pose),
+        Given::Estimated => None,
     };
+    // Which raw sample stands for "one sample" (the paper's SR_nt): drawn, not the top-ranked.
+    let one = rng.random_range(0..k.max(1));
     let q = GoalQuery {
         rack: t.rack.clone(),
         rack_pose,
         mug_pose: given,
-        known_mug: Some(t.mug.clone()),
-        instruction: Instruction::Text(t.instruction.clone()),
+        known_mug: t.setting.known_mesh.then(|| t.mug.clone()),
+        instruction: t.instruction.clone(),
         cloud,
         k,
         seed: t.seed,
@@ -258,35 +408,44 @@ fn run_trial(p: &Pipeline, demos: &Demos, t: &Trial, k: usize) -> Outcome {
     let ms = started.elapsed().as_secs_f64() * 1e3 / 2.0;
     let (Ok(raw), Ok(full)) = (raw, full) else {
         return Outcome {
+            combo,
             rejected: true,
             ms,
             ..Outcome::default()
         };
     };
-    let judge = |goal: &Pose| {
-        let v = verdict(mug, goal, rack, &rack_pose);
-        v.success && t.hook.is_none_or(|h| v.hook == Some(h))
+    // What the robot does: apply ΔT to the real mug.
+    let robot = |c: &Candidate| compose(&c.delta, &true_pose);
+    let threads =
+        |g: &Pose| (0..rack.hooks.len()).find(|&h| hook_through_handle(mug, g, rack, h, &rack_pose));
+    let judge = |g: &Pose| {
+        threads(g).is_some_and(|h| t.hook.is_none_or(|want| want == h))
+            && penetration(mug_solid, g, rack_solid, &rack_pose) <= OVERLAP_TOL
     };
     let best = full.candidates[0];
+    let placed = robot(&best);
     let hooks: Vec<usize> = match t.hook {
         Some(h) => vec![h],
         None => (0..rack.hooks.len()).collect(),
     };
-    let in_rack = compose(&inverse(&rack_pose), &best.goal);
+    let in_rack = compose(&inverse(&rack_pose), &placed);
     let (eps_r, eps_t) = demos
         .error(&t.mug, &t.rack, &hooks, &in_rack)
         .unwrap_or((f64::NAN, f64::NAN));
-    let total = judge(&best.goal);
-    let drop = total && {
-        let d = drop_test(mug, &best.goal, rack, &rack_pose);
-        d.hangs && t.hook.is_none_or(|h| d.hook == Some(h))
-    };
+    let d = drop_test(mug, &placed, rack, &rack_pose);
+    let drop = d.hangs && t.hook.is_none_or(|h| d.hook == Some(h));
     Outcome {
+        combo,
         rejected: false,
-        nt: judge(&raw.candidates[0].goal),
-        total,
+        nt_one: raw.candidates.get(one).is_some_and(|c| judge(&robot(c))),
+        nt_top: judge(&robot(&raw.candidates[0])),
+        total: judge(&placed),
         drop,
+        settle: d
+            .hangs
+            .then(|| placed.translation.distance(d.final_pose.translation) as f64),
         right_hook: t.hook.is_none_or(|h| best.hook == h),
+        threaded: threads(&placed).map(|h| (h, side_of(&placed, rack, &rack_pose, h))),
         iterations: best.iterations as f64,
         eps_r,
         eps_t,
@@ -302,9 +461,53 @@ fn load(assets: &Path, weights: &Path, gdc: GdcParams) -> Result<Pipeline> {
     Pipeline::load(cfg, &Device::flex()).with_context(|| format!("loading {}", weights.display()))
 }
 
-fn run_trials(p: &Pipeline, demos: &Demos, trials: &[Trial], k: usize, what: &str) -> Vec<Outcome> {
+/// What a model's `config.json` says it was trained on, checked against the
+/// mugs evaluated as held out. A model trained on any of them is refused.
+fn provenance(weights: &Path, lib: &AssetLibrary, held_out: &[&Mug]) -> Result<String> {
+    let path = weights.join("config.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let cfg: Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let Some(trained) = cfg["notes"]["train_mug_digests"].as_object() else {
+        return Ok(format!(
+            "`{}`: trained before mugs were recorded in config.json — not verified to exclude the held-out mugs",
+            weights.display()
+        ));
+    };
+    let digests: HashSet<&str> = trained.values().filter_map(|v| v.as_str()).collect();
+    for m in held_out {
+        let d = crate::train::mug_digest(m);
+        if digests.contains(d.as_str()) || trained.contains_key(&m.meta.id) {
+            bail!(
+                "{}: the model was trained on `{}`, which this evaluation holds out; \
+                 retrain it on a dataset made by `lhgd dataset` (training split only)",
+                path.display(),
+                m.meta.id
+            );
+        }
+    }
+    let in_lib = lib
+        .split(MugSplit::Train)
+        .filter(|m| digests.contains(crate::train::mug_digest(m).as_str()))
+        .count();
+    Ok(format!(
+        "`{}`: trained on {} mugs ({} of this library's training split), none of the {} held-out mugs evaluated",
+        weights.display(),
+        trained.len(),
+        in_lib,
+        held_out.len()
+    ))
+}
+
+fn run_trials(
+    p: &Pipeline,
+    judges: &Judges,
+    demos: &Demos,
+    trials: &[Trial],
+    k: usize,
+    what: &str,
+) -> Vec<Outcome> {
     let bar = ProgressBar::new(trials.len() as u64).with_style(
-        ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
+        ProgressStyle::with_template("{msg:>40} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
             .expect("valid template")
             .progress_chars("=> "),
     );
@@ -312,7 +515,7 @@ fn run_trials(p: &Pipeline, demos: &Demos, trials: &[Trial], k: usize, what: &st
     let out = trials
         .par_iter()
         .progress_with(bar.clone())
-        .map(|t| run_trial(p, demos, t, k))
+        .map(|t| run_trial(p, judges, demos, t, k))
         .collect();
     bar.finish();
     out
@@ -320,6 +523,16 @@ fn run_trials(p: &Pipeline, demos: &Demos, trials: &[Trial], k: usize, what: &st
 
 fn pct(v: f64) -> String {
     format!("{:.1} %", v * 100.0)
+}
+
+/// SR_total with its Wilson 95 % interval over combinations.
+fn pct_ci(r: &Row) -> String {
+    format!(
+        "{:.1} % [{:.0}–{:.0}]",
+        r.sr_total * 100.0,
+        r.ci.0 * 100.0,
+        r.ci.1 * 100.0
+    )
 }
 
 fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
@@ -334,65 +547,85 @@ fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
     s
 }
 
+/// The commentary section of an existing report (from [`COMMENTARY`] on), if any.
+fn kept_commentary(path: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(path).ok()?;
+    text.find(COMMENTARY).map(|i| text[i..].to_string())
+}
+
 pub fn run(o: &Options<'_>) -> Result<String> {
     let started = Instant::now();
     let want = |name: &str| o.only.is_empty() || o.only.iter().any(|x| x == name);
     let library = AssetLibrary::load(o.assets).context("loading assets")?;
-    let seen: Vec<&Mug> = library
-        .mugs
-        .iter()
-        .filter(|m| m.meta.id.starts_with("mug_train"))
-        .collect();
-    let unseen: Vec<&Mug> = library
-        .mugs
-        .iter()
-        .filter(|m| m.meta.id.starts_with("mug_unseen"))
-        .collect();
-    let (seen, unseen, racks): (Vec<&Mug>, Vec<&Mug>, Vec<&Rack>) = if o.quick {
+    let take = |split: MugSplit, n: usize| -> Vec<&Mug> { library.split(split).take(n).collect() };
+    // Seen mugs: a sample of the training split (it holds hundreds).
+    let (seen, unseen, ood, racks): (Vec<&Mug>, Vec<&Mug>, Vec<&Mug>, Vec<&Rack>) = if o.quick {
         (
-            seen[..1].to_vec(),
-            unseen[..1].to_vec(),
+            take(MugSplit::Train, 1),
+            take(MugSplit::Unseen, 1),
+            take(MugSplit::OutOfFamily, 1),
             vec![library.rack("rack_height")?],
         )
     } else {
-        (seen, unseen, library.racks.iter().collect())
+        (
+            take(MugSplit::Train, 10),
+            take(MugSplit::Unseen, usize::MAX),
+            take(MugSplit::OutOfFamily, usize::MAX),
+            library.racks.iter().collect(),
+        )
     };
-    let all: Vec<&Mug> = seen.iter().chain(&unseen).copied().collect();
+    if unseen.is_empty() || ood.is_empty() || seen.is_empty() {
+        bail!(
+            "{}: the evaluation needs training, unseen and out-of-family mugs; regenerate with `lhgd assets`",
+            o.assets.display()
+        );
+    }
+    let fig9_mugs: Vec<&Mug> = unseen.iter().take(4).copied().collect();
+    let held_out: Vec<&Mug> = unseen.iter().chain(&ood).copied().collect();
+    let all: Vec<&Mug> = seen.iter().chain(&held_out).copied().collect();
+    let gdc = GdcParams::default();
+    let mut models = Vec::new();
+    let mut model = |name: &str| -> Result<Option<Pipeline>> {
+        let dir = o.weights.join(name);
+        if !dir.join("config.json").exists() {
+            return Ok(None);
+        }
+        models.push(provenance(&dir, &library, &held_out)?);
+        load(o.assets, &dir, gdc.clone()).map(Some)
+    };
+    let lhgd = model("lhgd")?.with_context(|| format!("{}/lhgd: no model", o.weights.display()))?;
+    let regression = model("regression")?;
+    let ds1 = model("lhgd_ds1")?;
+    let regression_ds1 = model("regression_ds1")?;
+    let nolang = model("lhgd_nolang")?;
+    drop(model);
     eprintln!(
-        "physics demos (ground truth of ε_R, ε_t) for {} mugs × {} racks …",
+        "physics demos (ground truth of ε_R, ε_t) and mesh judges for {} mugs × {} racks …",
         all.len(),
         racks.len()
     );
     let demos = Demos::build(&library, &all, &racks, o.seed);
-    let gdc = GdcParams::default();
-    let lhgd = load(o.assets, &o.weights.join("lhgd"), gdc.clone())?;
-    let mut report = format!(
-        "# Evaluation (`lhgd eval{}`)\n\nThe data differ from the paper's: procedural mugs and racks with rapier physics here, ShapeNet mugs in Robosuite there. {} trial(s) per combination, K = {}, T = 50 reverse steps, GDC ≤ {} iterations at t_c = {}, seed {}. Each trial draws a random rack pose and a random initial mug pose; success = the hook threads the handle and no overlap beyond 0.5 mm; *drop* = the top goal still hangs after 2 s released in rapier. SR_nt judges the top-ranked raw sample (K samples scored by C_GDC, no correction), SR_total the top candidate after GDC; T_avg = mean GDC iterations of the successful trials; ε_R, ε_t = distance of the top candidate to the nearest physics demo (Dataset 2, rack frame).\n\n",
-        if o.quick { " --quick" } else { "" },
-        o.trials,
-        o.k,
-        gdc.max_iters,
-        gdc.t_c,
-        o.seed
-    );
+    let judges = Judges::build(&all, &racks);
+
     let mut json_out = serde_json::Map::new();
     let trials_for =
-        |mugs: &[&Mug], racks: &[&Rack], sentence_of: &Sentences<'_>, base: u64, obs: Observation| {
+        |mugs: &[&Mug], racks: &[&Rack], sentences: &Sentences<'_>, base: u64, setting: Setting| {
             let mut v = Vec::new();
             for (mi, m) in mugs.iter().enumerate() {
                 for (ri, r) in racks.iter().enumerate() {
-                    for (si, (text, hook)) in sentence_of(r, ri).into_iter().enumerate() {
+                    for (si, (instruction, said, hook)) in sentences(r).into_iter().enumerate() {
                         for i in 0..o.trials {
                             v.push(Trial {
                                 mug: m.meta.id.clone(),
                                 rack: r.meta.id.clone(),
-                                instruction: text.clone(),
+                                instruction: instruction.clone(),
+                                said: said.clone(),
                                 hook,
                                 seed: o.seed * 1_000_003
                                     + base
                                     + ((mi * 97 + ri) * 31 + si) as u64 * 1000
                                     + i as u64,
-                                observation: obs,
+                                setting,
                             });
                         }
                     }
@@ -400,88 +633,212 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             }
             v
         };
-    let arbitrary = |_: &Rack, _: usize| vec![(sentence("arbitrary"), None)];
-    let each_hook = |r: &Rack, _: usize| {
+    let text = |label: &str, hook: Option<usize>| {
+        let s = sentence(label);
+        (Instruction::Text(s.clone()), s, hook)
+    };
+    let arbitrary = |_: &Rack| vec![text(ARBITRARY, None)];
+    let each_hook = |r: &Rack| {
         r.hooks
             .iter()
             .enumerate()
-            .map(|(h, hk)| (sentence(&hk.label), Some(h)))
+            .map(|(h, hk)| text(&hk.label, Some(h)))
             .collect::<Vec<_>>()
     };
+    let run = |p: &Pipeline, t: &[Trial], what: &str| {
+        summarise(what, &run_trials(p, &judges, &demos, t, o.k, what))
+    };
+    let mut body = String::new();
+
+    if want("settings") {
+        let p8 = load(
+            o.assets,
+            &o.weights.join("lhgd"),
+            GdcParams {
+                proposals: 8,
+                ..gdc.clone()
+            },
+        )?;
+        let s = |cloud, given, known_mesh| Setting {
+            cloud,
+            given,
+            known_mesh,
+        };
+        let settings = [
+            (USER, false),
+            (s(Cloud::SingleView, Given::Estimated, false), false),
+            (s(Cloud::SingleView, Given::Perturbed, false), false),
+            (USER, true),
+            (s(Cloud::Full, Given::True, false), false),
+            (s(Cloud::Full, Given::True, true), false),
+        ];
+        let mut js = Vec::new();
+        body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
+        for (split, mugs) in [("unseen instances", &unseen), ("out-of-family mugs", &ood)] {
+            let mut rows = Vec::new();
+            for (i, &(setting, proposals)) in settings.iter().enumerate() {
+                let t = trials_for(mugs, &racks, &each_hook, 10 + i as u64, setting);
+                let mut label = setting.label();
+                if proposals {
+                    label += ", P = 8 GDC proposals";
+                }
+                if i == 0 {
+                    label = format!("**{label} (primary)**");
+                }
+                let r = run(
+                    if proposals { &p8 } else { &lhgd },
+                    &t,
+                    &format!("{split}: {}", setting.label()),
+                );
+                rows.push(vec![
+                    label,
+                    pct_ci(&r),
+                    pct(r.drop),
+                    if r.settle_mm.is_finite() && r.drop > 0.0 {
+                        format!("{:.1}", r.settle_mm)
+                    } else {
+                        "–".into()
+                    },
+                    pct(r.sr_nt),
+                    pct(r.nt_top),
+                    if r.sr_total > 0.0 {
+                        format!("{:.2}", r.t_avg)
+                    } else {
+                        "–".into()
+                    },
+                    pct(r.rejected),
+                    format!("{:.0}", r.ms),
+                ]);
+                let mut j = row_json(&r);
+                j["split"] = json!(split);
+                js.push(j);
+            }
+            body += &format!(
+                "### {split} ({} mugs × {} racks × each hook)\n\n",
+                mugs.len(),
+                racks.len()
+            );
+            body += &md_table(
+                &[
+                    "setting",
+                    "SR_total [95 %]",
+                    "drop",
+                    "settle mm",
+                    "SR_nt (1 sample)",
+                    "top-1 raw",
+                    "T_avg",
+                    "refused",
+                    "ms per plan",
+                ],
+                &rows,
+            );
+            body += "\n";
+        }
+        json_out.insert("settings".into(), Value::Array(js));
+    }
 
     if want("table1") {
-        let regression = load(o.assets, &o.weights.join("regression"), gdc.clone())?;
         let mut rows = Vec::new();
         let mut js = Vec::new();
+        let mut modes = String::new();
+        let splits = [("seen", &seen), ("unseen", &unseen), ("out of family", &ood)];
         for (name, p) in [
-            ("LHGD (with language condition)", &lhgd),
-            ("regression baseline (TAX-Pose-like)", &regression),
+            ("LHGD (with language condition)", Some(&lhgd)),
+            ("regression baseline (TAX-Pose-like)", regression.as_ref()),
+            ("LHGD (without language condition)", nolang.as_ref()),
         ] {
+            let Some(p) = p else {
+                rows.push(vec![
+                    name.to_string(),
+                    "not run: no weights in this folder".into(),
+                    "".into(),
+                    "".into(),
+                ]);
+                continue;
+            };
             let mut cells = vec![name.to_string()];
-            for (set, mugs) in [("seen", &seen), ("unseen", &unseen)] {
-                let t = trials_for(mugs, &racks, &arbitrary, 1, Observation::TruePose);
-                let r = summarise(
-                    &format!("{name}, {set}"),
-                    &run_trials(p, &demos, &t, o.k, &format!("table1 {set}")),
-                );
+            for (set, mugs) in splits {
+                let t = trials_for(mugs, &racks, &arbitrary, 1, USER);
+                let r = run(p, &t, &format!("table1 {name}, {set}"));
                 cells.push(format!(
                     "{} ({} nt, {} drop)",
-                    pct(r.sr_total),
+                    pct_ci(&r),
                     pct(r.sr_nt),
                     pct(r.drop)
                 ));
+                modes += &format!(
+                    "- {name}, {set}: {}\n",
+                    r.modes
+                        .iter()
+                        .map(|(k, v)| format!("{k}: {v}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
                 js.push(row_json(&r));
             }
             rows.push(cells);
         }
-        rows.push(vec![
-            "LHGD (without language condition)".into(),
-            "not run: needs a model trained on the \"arbitrary\" sentence only (not shipped)".into(),
-            "".into(),
-        ]);
-        report += "## Table I — multimodal (\"place the mug on the arbitrary rack\", success on either hook)\n\nCells: SR_total (SR_nt, drop test). Paper: TAX-Pose 0 / 0, LHGD without language 90.4 % / 86 %, LHGD with language 85.6 % / 84.8 % (seen / unseen).\n\n";
-        report += &md_table(&["model", "seen mugs", "unseen mugs"], &rows);
-        report += "\n";
+        body += "## Table I — multimodal (\"place the mug on the arbitrary rack\", success on either hook; user's setting)\n\nCells: SR_total [Wilson 95 %] (SR_nt of one raw sample, drop test). Paper: TAX-Pose 0 / 0, LHGD without language 90.4 % / 86 %, LHGD with language 85.6 % / 84.8 % (seen / unseen).\n\n";
+        body += &md_table(
+            &["model", "seen mugs", "unseen instances", "out of family"],
+            &rows,
+        );
+        body += "\nWhere the top answers went (hook index, hanging side), so a collapse onto one mode would show:\n\n";
+        body += &modes;
+        body += "\n";
         json_out.insert("table1".into(), Value::Array(js));
     }
 
     if want("table2") {
-        let ds1 = load(o.assets, &o.weights.join("lhgd_ds1"), gdc.clone())?;
-        let regression = load(o.assets, &o.weights.join("regression"), gdc.clone())?;
-        let t = trials_for(&all, &racks, &each_hook, 2, Observation::TruePose);
+        let t = trials_for(&unseen, &racks, &each_hook, 2, USER);
         let mut rows = Vec::new();
         let mut js = Vec::new();
-        let paper = [
-            "29.2 % / 94.0 % / 23.36 / 0.0072",
-            "33.6 % / 92.8 % / 22.12 / 0.0094",
-            "TAX-Pose DS1: 2.8 % / – / 56.84 / 0.0093; DS2: 31.2 % / – / 16.94 / 0.0080",
-        ];
-        for ((name, p), pap) in [
-            ("LHGD (Dataset 1)", &ds1),
-            ("LHGD (Dataset 2)", &lhgd),
-            ("regression (Dataset 2)", &regression),
-        ]
-        .into_iter()
-        .zip(paper)
-        {
-            let r = summarise(name, &run_trials(p, &demos, &t, o.k, name));
+        for (name, p, paper) in [
+            (
+                "LHGD (Dataset 1)",
+                ds1.as_ref(),
+                "29.2 % / 94.0 % / 23.36 / 0.0072",
+            ),
+            (
+                "LHGD (Dataset 2)",
+                Some(&lhgd),
+                "33.6 % / 92.8 % / 22.12 / 0.0094",
+            ),
+            (
+                "regression (Dataset 1)",
+                regression_ds1.as_ref(),
+                "TAX-Pose DS1: 2.8 % / – / 56.84 / 0.0093",
+            ),
+            (
+                "regression (Dataset 2)",
+                regression.as_ref(),
+                "TAX-Pose DS2: 31.2 % / – / 16.94 / 0.0080",
+            ),
+        ] {
+            let Some(p) = p else {
+                rows.push(vec![name.into(), "not run: no weights in this folder".into()]);
+                continue;
+            };
+            let r = run(p, &t, name);
             rows.push(vec![
                 name.into(),
                 pct(r.sr_nt),
-                pct(r.sr_total),
+                pct(r.nt_top),
+                pct_ci(&r),
                 pct(r.drop),
                 format!("{:.2}", r.eps_r),
                 format!("{:.4}", r.eps_t),
-                pap.to_string(),
+                paper.to_string(),
             ]);
             js.push(row_json(&r));
         }
-        report += "## Table II — single mode (the instruction names one hook; success only on it)\n\nThe paper reduces the rack to one hook; here the rack keeps both and the instruction selects one, which asks the same single-mode question of the model. Paper column: SR_nt / SR_total / ε_R / ε_t (TAX-Pose for the regression row, Dataset 1 / Dataset 2).\n\n";
-        report += &md_table(
+        body += "## Table II — single mode (the instruction names one hook; success only on it; unseen instances, user's setting)\n\nThe paper reduces the rack to one hook; here the rack keeps both and the instruction selects one. Paper column: SR_nt / SR_total / ε_R / ε_t.\n\n";
+        body += &md_table(
             &[
                 "model",
-                "SR_nt",
-                "SR_total",
+                "SR_nt (1 sample)",
+                "top-1 raw",
+                "SR_total [95 %]",
                 "drop",
                 "ε_R (°)",
                 "ε_t (m)",
@@ -489,7 +846,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             ],
             &rows,
         );
-        report += "\n";
+        body += "\n";
         json_out.insert("table2".into(), Value::Array(js));
     }
 
@@ -498,20 +855,40 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         let mut rows = Vec::new();
         let mut js = Vec::new();
         let paper = ["99.2 % / 5.85 / 51.6 %", "97.6 % / 3.19 / 60.8 %"];
-        for ((h, label), pap) in [(0usize, "higher"), (1, "lower")].into_iter().zip(paper) {
-            let hook = height.hook_index(label).unwrap_or(h);
-            let text = sentence(label);
+        let mut cases: Vec<((Instruction, String, Option<usize>), &str)> = Vec::new();
+        for (label, pap) in ["higher", "lower"].into_iter().zip(paper) {
+            let hook = height.hook_index(label);
+            cases.push((text(label, hook), pap));
+        }
+        // The parser bypassed: the embedding itself must steer the network.
+        for label in ["higher", "lower"] {
+            let e = lhgd
+                .table
+                .get(label)
+                .with_context(|| format!("the language table has no `{label}`"))?
+                .to_vec();
+            cases.push((
+                (
+                    Instruction::Embedding(e),
+                    format!("embedding of \"{}\" sent raw (parser bypassed)", sentence(label)),
+                    height.hook_index(label),
+                ),
+                "–",
+            ));
+        }
+        for (i, (case, pap)) in cases.into_iter().enumerate() {
+            let said = case.1.clone();
             let t = trials_for(
-                &all,
+                &unseen,
                 &[height],
-                &|_, _| vec![(text.clone(), Some(hook))],
-                3,
-                Observation::TruePose,
+                &|_| vec![case.clone()],
+                3 + 10 * i as u64,
+                USER,
             );
-            let r = summarise(&text, &run_trials(&lhgd, &demos, &t, o.k, label));
+            let r = run(&lhgd, &t, &said);
             rows.push(vec![
-                text.clone(),
-                pct(r.sr_total),
+                said,
+                pct_ci(&r),
                 format!("{:.2}", r.t_avg),
                 pct(r.sr_nt),
                 pct(r.right_hook),
@@ -520,17 +897,17 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             ]);
             js.push(row_json(&r));
         }
-        let red = "place the mug on the red rack".to_string();
+        let red = "place the mug on the red rack";
         let t = trials_for(
-            &all,
+            &unseen,
             &[height],
-            &|_, _| vec![(red.clone(), None)],
+            &|_| vec![(Instruction::Text(red.into()), red.into(), None)],
             4,
-            Observation::TruePose,
+            USER,
         );
-        let r = summarise(&red, &run_trials(&lhgd, &demos, &t, o.k, "red rack"));
+        let r = run(&lhgd, &t, "red rack");
         rows.push(vec![
-            red.clone(),
+            red.into(),
             "rejected".into(),
             "/".into(),
             "/".into(),
@@ -539,26 +916,26 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             "0 % / / / 0 %".into(),
         ]);
         js.push(row_json(&r));
-        report += "## Table III — language sensitivity (higher/lower rack)\n\nThe wrong instruction is refused with `UngroundedInstruction` (and the list of valid instructions) instead of producing a pose. Paper column: SR_total / T_avg / SR_nt.\n\n";
-        report += &md_table(
+        body += "## Table III — language sensitivity (higher/lower rack; unseen instances, user's setting)\n\nThe wrong instruction is refused with `UngroundedInstruction` (and the list of valid instructions) instead of producing a pose. The two *embedding* rows send the sentence's embedding as `Instruction::Embedding`, bypassing the parser: the network itself follows the language condition. Paper column: SR_total / T_avg / SR_nt.\n\n";
+        body += &md_table(
             &[
                 "instruction",
-                "SR_total",
+                "SR_total [95 %]",
                 "T_avg",
-                "SR_nt",
+                "SR_nt (1 sample)",
                 "right hook",
                 "drop",
                 "paper",
             ],
             &rows,
         );
-        report += "\n";
+        body += "\n";
         json_out.insert("table3".into(), Value::Array(js));
     }
 
     if want("fig9") {
         let t_cs = [1usize, 2, 3, 6, 10];
-        let t = trials_for(&unseen, &racks, &each_hook, 5, Observation::TruePose);
+        let t = trials_for(&fig9_mugs, &racks, &each_hook, 5, USER);
         let mut js = Vec::new();
         let mut sr = Vec::new();
         let mut iters = Vec::new();
@@ -569,15 +946,12 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                 &o.weights.join("lhgd"),
                 GdcParams { t_c, ..gdc.clone() },
             )?;
-            let r = summarise(
-                &format!("t_c = {t_c}"),
-                &run_trials(&p, &demos, &t, o.k, &format!("fig9 t_c={t_c}")),
-            );
+            let r = run(&p, &t, &format!("fig9 t_c={t_c}"));
             sr.push((t_c as f64, r.sr_total * 100.0));
             iters.push((t_c as f64, r.t_avg));
             rows.push(vec![
                 t_c.to_string(),
-                pct(r.sr_total),
+                pct_ci(&r),
                 format!("{:.2}", r.t_avg),
                 pct(r.drop),
             ]);
@@ -585,7 +959,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         }
         let path = o.out.join("fig9.png");
         let a = Chart {
-            title: "Fig. 9a: success vs correction timestep (unseen mugs)".into(),
+            title: "Fig. 9a: success vs correction timestep (unseen, user's setting)".into(),
             x_label: "t_c".into(),
             y_label: "SR_total %".into(),
             log_y: false,
@@ -614,76 +988,96 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         std::fs::create_dir_all(o.out)?;
         img.save(&path)
             .with_context(|| format!("writing {}", path.display()))?;
-        report += "## Fig. 9 — correction timestep t_c (unseen mugs, each hook named)\n\nThe paper finds t_c = 1 and 2 best, with fewer iterations at 1.\n\n";
-        report += &md_table(&["t_c", "SR_total", "T_avg", "drop"], &rows);
-        report += "\n![Fig. 9](fig9.png)\n\n";
+        body += &format!(
+            "## Fig. 9 — correction timestep t_c ({} unseen instances, each hook named, user's setting)\n\nThe paper finds t_c = 1 and 2 best, with fewer iterations at 1.\n\n",
+            fig9_mugs.len()
+        );
+        body += &md_table(&["t_c", "SR_total [95 %]", "T_avg", "drop"], &rows);
+        body += "\n![Fig. 9](@FIG9@)\n\n";
         json_out.insert("fig9".into(), Value::Array(js));
     }
 
-    if want("robustness") {
-        let p8 = load(
-            o.assets,
-            &o.weights.join("lhgd"),
-            GdcParams {
-                proposals: 8,
-                ..gdc.clone()
-            },
-        )?;
-        let mut rows = Vec::new();
-        let mut js = Vec::new();
-        for (name, p, obs) in [
-            (
-                "true initial pose, P = 1 (the paper)",
-                &lhgd,
-                Observation::TruePose,
-            ),
-            ("true initial pose, P = 8 proposals", &p8, Observation::TruePose),
-            ("pose perturbed ±5°, ±5 mm", &lhgd, Observation::Perturbed),
-            (
-                "pose withheld (estimated from the cloud)",
-                &lhgd,
-                Observation::Withheld,
-            ),
-            ("1 mm noise + half-view cloud", &lhgd, Observation::NoisyPartial),
-        ] {
-            let t = trials_for(&unseen, &racks, &each_hook, 6, obs);
-            let r = summarise(name, &run_trials(p, &demos, &t, o.k, name));
-            rows.push(vec![
-                name.into(),
-                pct(r.sr_nt),
-                pct(r.sr_total),
-                pct(r.drop),
-                format!("{:.2}", r.t_avg),
-                format!("{:.0}", r.ms),
-            ]);
-            js.push(row_json(&r));
-        }
-        report += "## Beyond the paper — GDC proposals and observation robustness (unseen mugs, each hook named)\n\n";
-        report += &md_table(
-            &["setting", "SR_nt", "SR_total", "drop", "T_avg", "ms per plan"],
-            &rows,
-        );
-        report += "\n";
-        json_out.insert("robustness".into(), Value::Array(js));
-    }
-
     let secs = started.elapsed().as_secs_f64();
-    report += &format!(
-        "Run time: {secs:.0} s on {} threads.\n",
-        rayon::current_num_threads()
+    let command = format!(
+        "lhgd eval{} --trials {} --k {} --seed {}",
+        if o.quick { " --quick" } else { "" },
+        o.trials,
+        o.k,
+        o.seed
     );
+    let mut report = format!(
+        "# Evaluation — the paper's Tables I–III and Fig. 9, judged as the robot would live them\n\n\
+         Written by `{command}` in one run: {} trials in {secs:.0} s on {} threads. Every number is also in `eval.json`; `lhgd eval --quick` runs the same code in seconds and is what `lab/tests/cli.rs` checks. Nothing below the commentary heading is written by the command.\n\n\
+         **Protocol.** {} trial(s) per (mug, rack, instruction) combination, K = {}, T = 50 reverse steps, GDC ≤ {} iterations at t_c = {}. Each trial draws a random rack pose and a random true initial mug pose; the cloud comes from the project's one sensor model (`dataset::samples::observe`). The robot applies ΔT to the real mug: every verdict judges ΔT ∘ T_true. Success = the hook threads the handle and the meshes interpenetrate by ≤ 0.5 mm by an independent mesh judge (`lab::judge`: ray-parity containment and mesh distance, not the solver's separating-axis test). ε_R, ε_t = distance of the top answer to the nearest physics demo (Dataset 2, rack frame).\n\n\
+         **Mugs.** Seen: {} of the {} training mugs. Held out, never trained on: {} unseen instances of the training family and {} out-of-family mugs. Racks: {}.\n\n\
+         **Models** (from each `config.json`):\n\n{}\n\n",
+        json_trials(&json_out),
+        rayon::current_num_threads(),
+        o.trials,
+        o.k,
+        gdc.max_iters,
+        gdc.t_c,
+        seen.len(),
+        library.split(MugSplit::Train).count(),
+        unseen.len(),
+        ood.len(),
+        racks
+            .iter()
+            .map(|r| r.meta.id.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        models
+            .iter()
+            .map(|m| format!("- {m}"))
+            .collect::<Vec<_>>()
+            .join("\n"),
+    );
+    report += &body;
     json_out.insert("elapsed_s".into(), json!(secs));
     json_out.insert("trials_per_combination".into(), json!(o.trials));
     json_out.insert("k".into(), json!(o.k));
+    json_out.insert("models".into(), json!(models));
     std::fs::create_dir_all(o.out)?;
     let md_path: PathBuf = o.out.join("EVAL.md");
-    std::fs::write(&md_path, &report).with_context(|| format!("writing {}", md_path.display()))?;
+    std::fs::write(&md_path, report.replace("@FIG9@", "fig9.png"))
+        .with_context(|| format!("writing {}", md_path.display()))?;
     std::fs::write(
         o.out.join("eval.json"),
         serde_json::to_string_pretty(&Value::Object(json_out))?,
     )?;
+    let mut wrote = md_path.display().to_string();
+    if let Some(path) = o.report {
+        let commentary =
+            kept_commentary(path).unwrap_or_else(|| format!("{COMMENTARY}\n\n(No commentary yet.)\n"));
+        std::fs::write(
+            path,
+            format!("{}{commentary}", report.replace("@FIG9@", &fig9_link(o))),
+        )
+        .with_context(|| format!("writing {}", path.display()))?;
+        wrote += &format!(" and {}", path.display());
+    }
     Ok(format!(
-        "{report}\nwrote {} and eval.json in {secs:.0} s\n",
-        md_path.display()
+        "{}\nwrote {wrote} and eval.json in {secs:.0} s\n",
+        report.replace("@FIG9@", "fig9.png")
     ))
+}
+
+/// Trials run in all, from the JSON rows.
+fn json_trials(j: &serde_json::Map<String, Value>) -> u64 {
+    j.values()
+        .filter_map(|v| v.as_array())
+        .flatten()
+        .filter_map(|r| r["trials"].as_u64())
+        .sum()
+}
+
+/// Fig. 9 as linked from `--report`: relative to that file's folder.
+fn fig9_link(o: &Options<'_>) -> String {
+    let png = o.out.join("fig9.png");
+    match o.report.and_then(|r| r.parent()) {
+        Some(dir) if !dir.as_os_str().is_empty() => {
+            png.strip_prefix(dir).unwrap_or(&png).display().to_string()
+        }
+        _ => png.display().to_string(),
+    }
 }

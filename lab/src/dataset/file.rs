@@ -14,7 +14,7 @@ use crate::dataset::samples::{CloudOptions, Sample};
 
 pub const MAGIC: [u8; 8] = *b"LHGDDATA";
 /// Bump on any change of [`Dataset`]'s layout.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
 
 /// Everything one `lhgd dataset` run produced.

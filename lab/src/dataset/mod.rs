@@ -10,6 +10,7 @@ pub mod samples;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::scene::mug::MugSplit;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -21,8 +22,18 @@ use samples::{CloudOptions, sample_from_demo};
 /// RNG stream base of the sample stage (disjoint from the pair streams).
 const SAMPLE_STREAM: u64 = 1 << 40;
 
-/// Run every (mug, hook) pair of `lib` in parallel, then derive the samples.
-/// Deterministic for a seed whatever the thread count.
+/// The mugs a dataset may be made from: the training split only. Every other
+/// split (unseen instances, user mugs) is held out of every dataset by this
+/// filter, and `lhgd train` refuses a sample of any of them as well
+/// ([`crate::train`]), so a held-out mug cannot reach a model by either path.
+pub fn training_mugs(lib: &AssetLibrary) -> Vec<usize> {
+    (0..lib.mugs.len())
+        .filter(|&m| lib.mugs[m].meta.split == MugSplit::Train)
+        .collect()
+}
+
+/// Run every (training mug, hook) pair of `lib` in parallel, then derive the
+/// samples. Deterministic for a seed whatever the thread count.
 pub fn generate(
     lib: &AssetLibrary,
     params: &DemoParams,
@@ -30,7 +41,8 @@ pub fn generate(
     cloud: &CloudOptions,
     progress: &ProgressBar,
 ) -> Dataset {
-    let pairs: Vec<(usize, usize, usize)> = (0..lib.mugs.len())
+    let pairs: Vec<(usize, usize, usize)> = training_mugs(lib)
+        .into_iter()
         .flat_map(|m| {
             lib.racks
                 .iter()

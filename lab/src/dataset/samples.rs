@@ -7,6 +7,7 @@ use lhgd_engine::geometry::{
     Real, Rot, Vec3, compose, pose, pose_from_array, pose_to_array, random_rotation,
 };
 use lhgd_engine::scene::Mug;
+use lhgd_engine::scene::sensor::{SensorNoise, degrade, random_eye};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
@@ -19,8 +20,13 @@ pub struct CloudOptions {
     pub points: usize,
     /// Standard deviation of Gaussian sensor noise per coordinate (m); 0 = none.
     pub noise_std: Real,
-    /// Keep only the half of the mug facing a random camera direction.
-    pub partial_view: bool,
+    /// Probability that a cloud is one depth camera's view (ray cast against
+    /// the mesh, so self-occluded) instead of the whole surface: 0 = always
+    /// the whole surface, 1 = always a single view, between = a mix.
+    pub single_view: Real,
+    /// Fraction of a single view's points that are flying pixels, moved along
+    /// their ray by up to ±[`OUTLIER_RANGE`].
+    pub outliers: Real,
 }
 
 impl Default for CloudOptions {
@@ -28,10 +34,17 @@ impl Default for CloudOptions {
         CloudOptions {
             points: 1024,
             noise_std: 0.0,
-            partial_view: false,
+            single_view: 0.0,
+            outliers: 0.0,
         }
     }
 }
+
+/// Distance of the depth camera from the mug's centre (m): a wrist or head
+/// camera looking at a mug held in front of the robot.
+pub const CAMERA_DISTANCE: (Real, Real) = (0.4, 1.0);
+/// How far a flying pixel moves along its ray (m).
+pub const OUTLIER_RANGE: Real = 0.03;
 
 /// One training sample; every pose is world frame `[x, y, z, qw, qx, qy, qz]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -54,34 +67,46 @@ pub fn instruction_for(label: &str) -> String {
     format!("place the mug on the {label} rack")
 }
 
-/// The mug's cloud observed at `mug_pose` (world), per `opts`.
+/// The mug's cloud observed at `mug_pose` (world), per `opts`: the one sensor
+/// model of the project, used by the dataset, training and evaluation alike.
+///
+/// A single view comes from a camera at a random direction about the mug
+/// ([`CAMERA_DISTANCE`] away), ray cast against the mug's mesh
+/// ([`lhgd_engine::scene::sensor`]); a full cloud is area-sampled from the
+/// whole surface, as a fused multi-view scan would be.
 pub fn observe<R: Rng + ?Sized>(
     mug: &Mug,
     mug_pose: &lhgd_engine::geometry::Pose,
     opts: &CloudOptions,
     rng: &mut R,
 ) -> Vec<[Real; 3]> {
-    // Oversample when cropping, so the cloud keeps its size.
-    let want = opts.points;
-    let mut local = if opts.partial_view {
-        let view = lhgd_engine::geometry::random_unit_vector(rng);
-        let all = mug.sample_cloud(want * 3, rng);
-        let centre = all.iter().copied().sum::<Vec3>() / all.len() as Real;
-        let mut kept: Vec<Vec3> = all
-            .into_iter()
-            .filter(|p| (*p - centre).dot(view) >= 0.0)
-            .collect();
-        kept.truncate(want);
-        kept
+    let single = opts.single_view > 0.0 && rng.random_bool(opts.single_view.clamp(0.0, 1.0) as f64);
+    let local: Vec<Vec3> = if single {
+        let eye = random_eye(mug.rays.centre(), CAMERA_DISTANCE, rng);
+        // Cannot fail: every loaded mug has a non-empty mesh (checked at load),
+        // the camera is far outside it, and the ray through the image centre
+        // meets a mug from any side (its wall, or its bottom through the opening).
+        let mut view = mug
+            .rays
+            .view(eye, opts.points, rng)
+            .expect("a camera 0.4 m or more away sees a loaded mug");
+        let noise = SensorNoise {
+            std: opts.noise_std,
+            outlier_fraction: opts.outliers,
+            outlier_range: OUTLIER_RANGE,
+        };
+        degrade(&mut view, &noise, rng);
+        view.into_iter().map(|(p, _)| p).collect()
     } else {
-        mug.sample_cloud(want, rng)
-    };
-    if opts.noise_std > 0.0 {
-        let n = Normal::new(0.0, opts.noise_std).expect("finite positive std");
-        for p in &mut local {
-            *p += Vec3::new(n.sample(rng), n.sample(rng), n.sample(rng));
+        let mut cloud = mug.sample_cloud(opts.points, rng);
+        if opts.noise_std > 0.0 {
+            let n = Normal::new(0.0, opts.noise_std).expect("finite positive std");
+            for p in &mut cloud {
+                *p += Vec3::new(n.sample(rng), n.sample(rng), n.sample(rng));
+            }
         }
-    }
+        cloud
+    };
     local
         .iter()
         .map(|&p| mug_pose.transform_point(p).to_array())
