@@ -467,7 +467,10 @@ mod tests {
             !shell.overlaps(&hung, &rack, 0.0005),
             "hung through the opening is free"
         );
-        let sunk = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, 0.006)), &hung);
+        // Lifted by the free play (clearance less the 5 mm rod) plus 4 mm: the rod
+        // sinks into the handle's wall side whatever the fixture mug's opening.
+        let play = mug.meta.handle_opening.unwrap().clearance - 0.005;
+        let sunk = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, play + 0.004)), &hung);
         assert!(shell.overlaps(&sunk, &rack, 0.0005));
         assert!(shell.penetration(&sunk, &rack) > 0.0005);
         let out = correct_and_rank(&shell, &[sunk], &rack, -Vec3::Z, &GdcParams::default(), 2, None).unwrap();

@@ -220,7 +220,7 @@ impl Malformation {
             HugeRackPose => h.rack_pose[0] = 3e38,
             WideCloud => cloud[0][1] += 2.0,
             ExtremeEmbedding => h.set_embedding(&[1e38; 384]).unwrap(),
-            UnknownListener => h.set_listener(0x0bad_1d),
+            UnknownListener => h.set_listener(0x000b_ad1d),
             PastDeadline => h.deadline_unix_ns = 1,
             NoPoseNoHandle => {
                 // A bare cylinder wall: no handle, so no frame can be estimated.

@@ -22,7 +22,7 @@ fn committed_assets_have_a_broad_family_and_held_out_splits() {
     };
     use lhgd_engine::scene::mug::MugRegion;
     let lib = library();
-    assert!(DEFAULT_TRAIN_MUGS >= 200 && DEFAULT_UNSEEN_MUGS >= 20 && DEFAULT_OUT_OF_FAMILY_MUGS >= 5);
+    const { assert!(DEFAULT_TRAIN_MUGS >= 200 && DEFAULT_UNSEEN_MUGS >= 20 && DEFAULT_OUT_OF_FAMILY_MUGS >= 5) };
     assert_eq!(lib.split(MugSplit::Train).count(), DEFAULT_TRAIN_MUGS);
     assert_eq!(lib.split(MugSplit::Unseen).count(), DEFAULT_UNSEEN_MUGS);
     assert_eq!(

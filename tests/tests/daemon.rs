@@ -288,7 +288,7 @@ fn an_unknown_listener_id_is_rejected_and_its_answer_still_wakes_the_client() {
     while bystander.try_wait(|_| {}).unwrap() > 0 {}
     let q = mug_query(5, 512, 4);
     let mut h = q.header(99).unwrap();
-    h.set_listener(0x0bad_1d);
+    h.set_listener(0x000b_ad1d);
     let r = client.send_header(h, &q.cloud).expect("an answer, not a timeout");
     assert_eq!(
         r.status(),

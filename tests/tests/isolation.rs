@@ -69,7 +69,7 @@ fn valid_query() -> GoalQuery {
 }
 
 /// Everything of an answer that a client acts on, as bits.
-fn bits(a: &Result<GoalAnswer, PlanError>) -> Result<(Vec<[u32; 16]>, Option<String>), Status> {
+fn bits(a: &Result<GoalAnswer, PlanError>) -> Bits {
     match a {
         Ok(a) => Ok((
             a.candidates
@@ -93,8 +93,11 @@ fn bits(a: &Result<GoalAnswer, PlanError>) -> Result<(Vec<[u32; 16]>, Option<Str
     }
 }
 
-fn alone() -> &'static Result<(Vec<[u32; 16]>, Option<String>), Status> {
-    static A: OnceLock<Result<(Vec<[u32; 16]>, Option<String>), Status>> = OnceLock::new();
+/// An answer as bits (one row per candidate) and its grounded hook, or its status.
+type Bits = Result<(Vec<[u32; 16]>, Option<String>), Status>;
+
+fn alone() -> &'static Bits {
+    static A: OnceLock<Bits> = OnceLock::new();
     A.get_or_init(|| {
         let a = bits(&pipeline().plan(&[valid_query()]).remove(0));
         assert!(a.is_ok(), "V itself must plan: {a:?}");

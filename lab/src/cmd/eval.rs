@@ -137,7 +137,10 @@ impl Setting {
 
 /// The instructions of a rack (text or a raw embedding, with the hook each
 /// must reach; `None` = either) for one experiment.
-type Sentences<'a> = dyn Fn(&Rack) -> Vec<(Instruction, String, Option<usize>)> + 'a;
+type Sentences<'a> = dyn Fn(&Rack) -> Vec<Case> + 'a;
+
+/// One instruction of an experiment: what is sent, how it reads, the hook it must reach.
+type Case = (Instruction, String, Option<usize>);
 
 #[derive(Debug, Clone)]
 struct Trial {
@@ -598,7 +601,6 @@ pub fn run(o: &Options<'_>) -> Result<String> {
     let ds1 = model("lhgd_ds1")?;
     let regression_ds1 = model("regression_ds1")?;
     let nolang = model("lhgd_nolang")?;
-    drop(model);
     eprintln!(
         "physics demos (ground truth of ε_R, ε_t) and mesh judges for {} mugs × {} racks …",
         all.len(),
@@ -855,7 +857,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         let mut rows = Vec::new();
         let mut js = Vec::new();
         let paper = ["99.2 % / 5.85 / 51.6 %", "97.6 % / 3.19 / 60.8 %"];
-        let mut cases: Vec<((Instruction, String, Option<usize>), &str)> = Vec::new();
+        let mut cases: Vec<(Case, &str)> = Vec::new();
         for (label, pap) in ["higher", "lower"].into_iter().zip(paper) {
             let hook = height.hook_index(label);
             cases.push((text(label, hook), pap));
