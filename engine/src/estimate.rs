@@ -168,7 +168,7 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
     // 3. Handle: points clearly outside the body. Walls may narrow or flare,
     //    so the body's radius is a line in the height, fitted to the points and
     //    refitted without the farthest fifth (the handle); a point stands out
-    //    when it lies beyond that line by more than the wall's spread + 6 mm.
+    //    when it lies beyond that line by more than the wall's spread + 5 mm.
     //    Every point takes part here (the handle is a few percent of them);
     //    the axis search above uses at most 512.
     let hr: Vec<(f64, f64, Vec3)> = cloud

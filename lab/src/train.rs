@@ -77,17 +77,21 @@ pub struct EpochLog {
     pub seconds: f64,
 }
 
+/// FNV-1a over a byte stream: a stable hash, the same on every machine and build.
+fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u64 {
+    bytes.into_iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
+}
+
 fn demo_is_validation(mug: &str, rack: &str, goal: &[Real; 7]) -> bool {
     // A stable hash of the demo identity: every sample of a demo lands on the same side.
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in mug
-        .bytes()
-        .chain(rack.bytes())
-        .chain(goal.iter().flat_map(|v| v.to_bits().to_le_bytes()))
-    {
-        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
-    }
-    h.is_multiple_of(10)
+    fnv1a(
+        mug.bytes()
+            .chain(rack.bytes())
+            .chain(goal.iter().flat_map(|v| v.to_bits().to_le_bytes())),
+    )
+    .is_multiple_of(10)
 }
 
 /// A stable digest of a mug's identity and shape (FNV-1a over its id and
@@ -95,24 +99,17 @@ fn demo_is_validation(mug: &str, rack: &str, goal: &[Real; 7]) -> bool {
 /// records per training mug, so a later asset set that reuses an id for
 /// another mug cannot hide a leak, and `lhgd eval` can refuse one.
 pub fn mug_digest(m: &lhgd_engine::scene::Mug) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
-        }
+    let shape: Vec<u8> = match &m.meta.params {
+        Some(p) => serde_json::to_string(p).expect("params serialise").into_bytes(),
+        None => m
+            .mesh
+            .vertices
+            .iter()
+            .flat_map(|v| v.to_array())
+            .flat_map(|c| c.to_le_bytes())
+            .collect(),
     };
-    eat(m.meta.id.as_bytes());
-    match &m.meta.params {
-        Some(p) => eat(serde_json::to_string(p).expect("params serialise").as_bytes()),
-        None => {
-            for v in &m.mesh.vertices {
-                for c in v.to_array() {
-                    eat(&c.to_le_bytes());
-                }
-            }
-        }
-    }
-    format!("{h:016x}")
+    format!("{:016x}", fnv1a(m.meta.id.bytes().chain(shape)))
 }
 
 /// What a model was trained on, for its `config.json` notes.

@@ -8,14 +8,16 @@ use std::time::Duration;
 use lhgd_tests::harness::{DaemonProcess, small_config, unique_service};
 use lhgd_tests::{repo_root, wire_md_table};
 
-#[test]
-fn the_python_example_gets_ranked_goal_poses() {
+/// Runs `examples/python/<script>` with `args` against a fresh daemon on its
+/// own service (appended as `--service`), stops the daemon cleanly, and returns
+/// the script's stdout; `None` (after saying "skipped") without `LHGD_PYTHON`.
+fn run_python(tag: &str, script: &str, args: &[&str]) -> Option<String> {
     let Ok(python) = std::env::var("LHGD_PYTHON") else {
         eprintln!("skipped: set LHGD_PYTHON to a Python with `iceoryx2==0.10.0` and numpy");
-        return;
+        return None;
     };
     let dir = tempfile::tempdir().unwrap();
-    let service = unique_service("python");
+    let service = unique_service(tag);
     let config = small_config(dir.path(), &service, &[]);
     let mut d = DaemonProcess::start(
         Path::new(env!("CARGO_BIN_EXE_lhgd-test-daemon")),
@@ -25,22 +27,28 @@ fn the_python_example_gets_ranked_goal_poses() {
         Duration::from_secs(60),
     );
     let out = std::process::Command::new(&python)
-        .arg(repo_root().join("examples/python/hang_mug.py"))
-        .args([
-            "--service",
-            &service,
-            "--k",
-            "4",
-            "--cycles",
-            "2",
-            "--points",
-            "512",
-        ])
+        .arg(repo_root().join("examples/python").join(script))
+        .args(["--service", &service])
+        .args(args)
         .output()
         .expect("run python");
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stdout}\n{stderr}");
+    d.signal("TERM");
+    assert!(d.wait_exit(Duration::from_secs(20)).success());
+    Some(stdout)
+}
+
+#[test]
+fn the_python_example_gets_ranked_goal_poses() {
+    let Some(stdout) = run_python(
+        "python",
+        "hang_mug.py",
+        &["--k", "4", "--cycles", "2", "--points", "512"],
+    ) else {
+        return;
+    };
     for cycle in 0..2 {
         assert!(
             stdout.contains(&format!("cycle {cycle}: 4 candidates, hook higher")),
@@ -48,34 +56,13 @@ fn the_python_example_gets_ranked_goal_poses() {
         );
     }
     assert!(stdout.contains("#0: goal xyz"), "{stdout}");
-    d.signal("TERM");
-    assert!(d.wait_exit(Duration::from_secs(20)).success());
 }
 
 #[test]
 fn the_python_client_gets_every_documented_status() {
-    let Ok(python) = std::env::var("LHGD_PYTHON") else {
-        eprintln!("skipped: set LHGD_PYTHON to a Python with `iceoryx2==0.10.0` and numpy");
+    let Some(stdout) = run_python("pyerr", "wire_errors.py", &[]) else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let service = unique_service("pyerr");
-    let config = small_config(dir.path(), &service, &[]);
-    let mut d = DaemonProcess::start(
-        Path::new(env!("CARGO_BIN_EXE_lhgd-test-daemon")),
-        &config,
-        &service,
-        &[],
-        Duration::from_secs(60),
-    );
-    let out = std::process::Command::new(&python)
-        .arg(repo_root().join("examples/python/wire_errors.py"))
-        .args(["--service", &service])
-        .output()
-        .expect("run python");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stdout}\n{stderr}");
     let documented = wire_md_table("### Which request gets which status");
     let answered: Vec<serde_json::Value> = stdout
         .lines()
@@ -90,6 +77,4 @@ fn the_python_client_gets_every_documented_status() {
         assert_eq!(got["status"], row[2].as_str(), "case {}: {got}", row[0]);
         assert!(!got["message"].as_str().unwrap_or("").is_empty(), "{got}");
     }
-    d.signal("TERM");
-    assert!(d.wait_exit(Duration::from_secs(20)).success());
 }
