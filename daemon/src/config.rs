@@ -98,8 +98,9 @@ pub struct Gdc {
     /// Largest drop searched by C_GDC (m).
     pub z_max: f32,
     pub z_step: f32,
-    /// Shell radius of an unknown mug's dilated cloud (m).
-    pub shell_radius: f32,
+    /// How far an unknown mug's completed model (body of revolution and
+    /// mirrored handle, built from its cloud) is grown for sensor noise (m).
+    pub unknown_mug_margin: f32,
 }
 
 impl Default for Gdc {
@@ -111,7 +112,7 @@ impl Default for Gdc {
             proposals: 1,
             z_max: 0.05,
             z_step: 0.002,
-            shell_radius: 0.003,
+            unknown_mug_margin: 0.0,
         }
     }
 }
@@ -253,8 +254,8 @@ impl Config {
         if !(g.z_step > 0.0 && g.z_max >= 0.0 && g.z_step <= g.z_max.max(g.z_step)) {
             return bad("gdc.z_step", "must be > 0 with gdc.z_max ≥ 0".into());
         }
-        if !(g.shell_radius > 0.0 && g.shell_radius < 0.05) {
-            return bad("gdc.shell_radius", "must be in (0, 0.05) m".into());
+        if !(g.unknown_mug_margin >= 0.0 && g.unknown_mug_margin < 0.02) {
+            return bad("gdc.unknown_mug_margin", "must be in [0, 0.02) m".into());
         }
         let b = &self.batching;
         if b.max_batch == 0 || b.queue_bound < b.max_batch {
@@ -321,7 +322,7 @@ impl Config {
                 z_step: self.gdc.z_step,
                 ..GdcParams::default()
             },
-            shell_radius: self.gdc.shell_radius,
+            unknown_mug_margin: self.gdc.unknown_mug_margin,
             max_k: self.request.max_k,
             max_points: self.request.max_points,
             inject_gdc_panic_seed: None,

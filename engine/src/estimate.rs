@@ -4,9 +4,14 @@
 //! 1. **Body axis**: the direction along which the cloud, projected on the
 //!    perpendicular plane, is best fitted by a circle (algebraic Kåsa fit with
 //!    the handle's points trimmed as outliers), searched on a Fibonacci sphere
-//!    and refined around the best direction.
+//!    and refined around the best direction — or, when the cloud holds a
+//!    large plane (the bottom, seen from below), that plane's normal, if the
+//!    cloud's profile about it is thinner.
 //! 2. **Axis sign**: the bottom is closed, the top open — points near the axis
-//!    lie at the bottom end only; +z points away from them.
+//!    lie at the bottom end only, and the inner face of the wall is seen
+//!    through the opening, so its points crowd toward the top. A view level
+//!    with the mug shows neither; then +z is the axis's upward (world +z) end,
+//!    as a mug standing or held is most often upright.
 //! 3. **Handle direction** (+x): the mean radial direction of the points well
 //!    outside the body, whose radius is fitted as a line in the height (walls
 //!    narrow or flare).
@@ -112,6 +117,130 @@ fn hemisphere(n: usize) -> Vec<Vec3> {
         .collect()
 }
 
+/// Which end of the body is its bottom, from the points other than the
+/// handle's, as (height along the provisional axis, distance from it):
+/// `Some(true)` when the bottom is at the low end, `None` when the view cannot
+/// tell (a camera level with the mug sees neither the bottom nor the inside).
+///
+/// - The bottom is a closed disk: points near the axis (within half the
+///   radius) lie at the bottom end — its underside seen from below, or the
+///   inner bottom seen over the rim. They decide when they sit at one end.
+/// - Otherwise, points inside the wall (closer to the axis than the body's
+///   outer radius at their height by more than 3 mm, not near the axis) are
+///   its inner face, seen through the opening: they crowd toward the top.
+fn bottom_is_low(hr: &[(f64, f64, Vec3)], a: f64, b: f64, threshold: f64, radius: f64) -> Option<bool> {
+    let body: Vec<(f64, f64)> = hr
+        .iter()
+        .filter(|x| x.1 - (a + b * x.0) <= threshold)
+        .map(|x| (x.0, x.1))
+        .collect();
+    let (lo, hi) = body.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+        (l.min(x.0), h.max(x.0))
+    });
+    let span = hi - lo;
+    if body.len() < 16 || span <= 0.0 {
+        return None;
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let near: Vec<f64> = body.iter().filter(|x| x.1 < 0.5 * radius).map(|x| x.0).collect();
+    if near.len() >= 10 {
+        let f = (mean(&near) - lo) / span;
+        if f < 0.3 {
+            return Some(true);
+        }
+        if f > 0.7 {
+            return Some(false);
+        }
+    }
+    // The body's outer radius per 4 mm of height: the second-largest distance.
+    const BIN: f64 = 0.004;
+    let bins = (span / BIN).floor() as usize + 1;
+    let mut top2 = vec![(0.0f64, 0.0f64); bins];
+    for &(h, r) in &body {
+        let t = &mut top2[(((h - lo) / BIN) as usize).min(bins - 1)];
+        if r > t.0 {
+            *t = (r, t.0);
+        } else if r > t.1 {
+            t.1 = r;
+        }
+    }
+    let inner: Vec<f64> = body
+        .iter()
+        .filter(|&&(h, r)| {
+            let outer = top2[(((h - lo) / BIN) as usize).min(bins - 1)].1;
+            r >= 0.5 * radius && r < outer - 0.003
+        })
+        .map(|x| x.0)
+        .collect();
+    (inner.len() >= 10).then(|| (mean(&inner) - lo) / span > 0.5)
+}
+
+/// Local search around `axis`: per round, a 7 × 7 grid of directions
+/// `spread` apart, keeping the one `score` likes best.
+fn refine(mut axis: Vec3, spreads: [Real; 3], score: &dyn Fn(Vec3) -> f64) -> Vec3 {
+    for spread in spreads {
+        let (u, v) = basis(axis);
+        let mut cands = vec![axis];
+        for i in -3..=3 {
+            for j in -3..=3 {
+                cands.push((axis + u * (i as Real * spread) + v * (j as Real * spread)).normalize());
+            }
+        }
+        axis = cands
+            .into_iter()
+            .map(|a| (score(a), a))
+            .min_by(|x, y| x.0.total_cmp(&y.0))
+            .expect("non-empty")
+            .1;
+    }
+    axis
+}
+
+/// Occupied 2 mm cells of the cloud's profile (height along `axis`, distance
+/// from it) per point: about the true axis a solid of revolution's points
+/// collapse onto its profile curve, about any other they smear out.
+fn profile_cells(points: &[Vec3], axis: Vec3) -> f64 {
+    let Some(((cu, cv), _, _)) = axis_score(points, axis) else {
+        return f64::INFINITY;
+    };
+    let (u, v) = basis(axis);
+    let centre = u * cu as Real + v * cv as Real;
+    let cells: std::collections::HashSet<(i32, i32)> = points
+        .iter()
+        .map(|p| {
+            let q = *p - centre;
+            let h = q.dot(axis);
+            let r = (q - axis * h).length();
+            ((h / 0.002).floor() as i32, (r / 0.002).floor() as i32)
+        })
+        .collect();
+    cells.len() as f64 / points.len() as f64
+}
+
+/// The normal of the plane holding the most points (within 1.5 mm), when it
+/// holds at least a fifth of them: deterministic triples of evenly spaced
+/// points stand for RANSAC's random ones.
+fn dominant_plane_normal(points: &[Vec3]) -> Option<Vec3> {
+    let n = points.len();
+    let third = n / 3;
+    let mut best: Option<(usize, Vec3)> = None;
+    for i in (0..third).step_by((third / 170).max(1)) {
+        let (a, b, c) = (points[i], points[i + third], points[i + 2 * third]);
+        let normal = (b - a).cross(c - a).normalize_or_zero();
+        if normal == Vec3::ZERO {
+            continue;
+        }
+        let inliers = points
+            .iter()
+            .filter(|p| normal.dot(**p - a).abs() < 0.0015)
+            .count();
+        if best.is_none_or(|(k, _)| inliers > k) {
+            best = Some((inliers, normal));
+        }
+    }
+    best.filter(|(k, _)| *k * 5 >= n).map(|(_, normal)| normal)
+}
+
 /// Estimate the world pose of the mug frame from a world-frame cloud.
 pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
     if cloud.len() < 64 {
@@ -121,50 +250,37 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
     let centroid = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
     let stride = (cloud.len() / 512).max(1);
     let pts: Vec<Vec3> = cloud.iter().step_by(stride).map(|p| *p - centroid).collect();
-    // 1. Coarse search, then two rounds of local refinement.
+    // 1. Coarse search, then three rounds of local refinement.
     let score = |a: Vec3| axis_score(&pts, a).map_or(f64::INFINITY, |s| s.2);
-    let mut best = hemisphere(600)
+    let start = hemisphere(600)
         .into_iter()
         .map(|a| (score(a), a))
         .min_by(|x, y| x.0.total_cmp(&y.0))
         .expect("non-empty lattice")
         .1;
-    for spread in [0.08, 0.02, 0.005] {
-        let (u, v) = basis(best);
-        let mut cands = vec![best];
-        for i in -3..=3 {
-            for j in -3..=3 {
-                cands.push((best + u * (i as Real * spread) + v * (j as Real * spread)).normalize());
+    let circle_axis = refine(start, [0.08, 0.02, 0.005], &score);
+    // A view from below is mostly the bottom's flat underside: a filled disk
+    // fits no circle, and the circle search settles across the axis. The
+    // largest plane of the cloud offers its normal as a second candidate;
+    // the one about which the cloud's profile is thinner wins.
+    let best = match dominant_plane_normal(&pts) {
+        Some(n) => {
+            let thin = |a: Vec3| profile_cells(&pts, a);
+            let plane_axis = refine(n, [0.04, 0.01, 0.0025], &thin);
+            if thin(plane_axis) < thin(circle_axis) {
+                plane_axis
+            } else {
+                circle_axis
             }
         }
-        best = cands
-            .into_iter()
-            .map(|a| (score(a), a))
-            .min_by(|x, y| x.0.total_cmp(&y.0))
-            .expect("non-empty")
-            .1;
-    }
+        None => circle_axis,
+    };
     let axis = best;
     let ((cu, cv), radius, _) =
         axis_score(&pts, axis).ok_or_else(|| EstimateError::NoHandle("degenerate fit".into()))?;
     let (u, v) = basis(axis);
     let centre_line = u * cu as Real + v * cv as Real;
-    let radial = |p: Vec3| {
-        let q = p - centre_line;
-        q - axis * q.dot(axis)
-    };
-    // 2. Sign: the closed bottom holds the points near the axis.
-    let near: Vec<Real> = pts
-        .iter()
-        .filter(|p| (radial(**p).length() as f64) < 0.5 * radius)
-        .map(|p| p.dot(axis))
-        .collect();
-    let mean_h = pts.iter().map(|p| p.dot(axis)).sum::<Real>() / pts.len() as Real;
-    let axis = if !near.is_empty() && near.iter().sum::<Real>() / (near.len() as Real) > mean_h {
-        -axis
-    } else {
-        axis
-    };
+    // 2. The axis's sign is decided below, once the handle's points are known.
     // 3. Handle: points clearly outside the body. Walls may narrow or flare,
     //    so the body's radius is a line in the height, fitted to the points and
     //    refitted without the farthest fifth (the handle); a point stands out
@@ -212,10 +328,11 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
     res.sort_by(f64::total_cmp);
     let spread = res[res.len() * 9 / 10] - res[res.len() / 10];
     let threshold = spread + 0.005;
-    let outside: Vec<Vec3> = hr
+    // Each point outside, with how far out it stands.
+    let outside: Vec<(Vec3, f64)> = hr
         .iter()
-        .filter(|x| x.1 - (a + b * x.0) > threshold)
-        .map(|x| x.2)
+        .map(|x| (x.2, x.1 - (a + b * x.0)))
+        .filter(|x| x.1 > threshold)
         .collect();
     if outside.len() < 5 {
         let farthest = hr
@@ -230,7 +347,19 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
             farthest * 1e3
         )));
     }
-    let x = (outside.iter().copied().sum::<Vec3>()).normalize();
+    // The handle's direction: its points' mean radial direction, weighted by
+    // how far out they stand — the handle's loop stands out by centimetres,
+    // a stray point of a poorly fitted wall by millimetres.
+    let x = outside
+        .iter()
+        .map(|(r, excess)| r.normalize_or_zero() * (excess * excess) as Real)
+        .sum::<Vec3>()
+        .normalize();
+    let axis = if bottom_is_low(&hr, a, b, threshold, radius).unwrap_or(axis.z >= 0.0) {
+        axis
+    } else {
+        -axis
+    };
     let y = axis.cross(x);
     // 4. Origin at the bottom's centre.
     let bottom = pts

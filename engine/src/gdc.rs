@@ -25,6 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::completion::CompletedMug;
 use crate::geometry::{Pose, Real, Vec3};
 use crate::scene::solid::Solid;
 use crate::scene::{Mug, Rack};
@@ -71,9 +72,15 @@ pub enum MugModel {
         samples: Vec<Vec3>,
         cell: Real,
     },
-    /// An unknown mug: the observed cloud (mug frame) dilated into a shell of balls.
-    Shell { points: Vec<Vec3>, radius: Real },
+    /// An unknown mug: its observed cloud completed into a body of revolution
+    /// and a mirror-symmetric handle ([`crate::completion`]), tested against
+    /// the rack's surface samples; `samples` are its outer layer for C_GDC.
+    Completed { mug: CompletedMug, samples: Vec<Vec3> },
 }
+
+/// Thickness of the completed mug's layer that C_GDC samples (m): a real
+/// mug's wall and handle tube are thinner than this, its cavity empty.
+const COMPLETED_LAYER: Real = 0.006;
 
 impl MugModel {
     pub fn known(mug: &Mug) -> MugModel {
@@ -85,23 +92,54 @@ impl MugModel {
         }
     }
 
-    pub fn shell(points: Vec<Vec3>, radius: Real) -> MugModel {
-        MugModel::Shell { points, radius }
+    /// An unknown mug from its cloud in the mug frame, grown by `margin` (m)
+    /// for sensor noise; `None` when too few points survive outlier rejection.
+    pub fn completed(cloud: &[Vec3], margin: Real) -> Option<MugModel> {
+        let mug = CompletedMug::from_cloud(cloud, margin)?;
+        let samples = mug.layer_samples(MUG_SAMPLE_CELL, COMPLETED_LAYER);
+        Some(MugModel::Completed { mug, samples })
     }
 
     /// Volume each sample stands for (m³).
     fn sample_volume(&self) -> Real {
         match self {
             MugModel::Known { cell, .. } => cell.powi(3),
-            MugModel::Shell { radius, .. } => 4.0 / 3.0 * std::f32::consts::PI * radius.powi(3),
+            MugModel::Completed { .. } => MUG_SAMPLE_CELL.powi(3),
         }
     }
 
     fn samples(&self) -> &[Vec3] {
         match self {
-            MugModel::Known { samples, .. } => samples,
-            MugModel::Shell { points, .. } => points,
+            MugModel::Known { samples, .. } | MugModel::Completed { samples, .. } => samples,
         }
+    }
+
+    /// Deepest rack surface sample inside the completed mug at `p` (rack
+    /// frame), stopping once one exceeds `stop`; parts whose box cannot reach
+    /// the mug's box are skipped.
+    fn completed_depth(mug: &CompletedMug, p: &Pose, rack: &Rack, stop: Real) -> Real {
+        let (lo, hi) = mug.bounds();
+        let (centre, half) = ((lo + hi) * 0.5, (hi - lo) * 0.5);
+        let m = crate::geometry::Mat3::from_quat(p.rotation);
+        let abs = crate::geometry::Mat3::from_cols(m.x_axis.abs(), m.y_axis.abs(), m.z_axis.abs());
+        let (wc, wh) = (p.transform_point(centre), abs * half);
+        let to_mug = p.inverse();
+        let mut deepest: Real = 0.0;
+        for part in &rack.surface {
+            if ((wc - part.centre).abs() - (wh + part.half)).max_element() > 0.0 {
+                continue;
+            }
+            for s in &part.points {
+                let d = mug.depth(to_mug.transform_point(*s));
+                if d > deepest {
+                    deepest = d;
+                    if deepest > stop {
+                        return deepest;
+                    }
+                }
+            }
+        }
+        deepest
     }
 
     /// Overlap depth proxy (m, > `tol` means overlapping) of the mug at `p`
@@ -111,20 +149,7 @@ impl MugModel {
             MugModel::Known { solid, .. } => solid
                 .penetration(p, &rack.solid, &Pose::IDENTITY)
                 .map_or(0.0, |x| x.depth),
-            MugModel::Shell { points, radius } => {
-                // A ball overlaps by radius − (distance outside the rack), when positive.
-                let mut deepest: Real = 0.0;
-                for q in points {
-                    let w = p.transform_point(*q);
-                    for part in &rack.solid.parts {
-                        let outside = part.outside_distance(w);
-                        if outside < *radius {
-                            deepest = deepest.max(radius - outside);
-                        }
-                    }
-                }
-                deepest
-            }
+            MugModel::Completed { mug, .. } => Self::completed_depth(mug, p, rack, Real::INFINITY),
         }
     }
 
@@ -132,10 +157,7 @@ impl MugModel {
     pub fn overlaps(&self, p: &Pose, rack: &Rack, tol: Real) -> bool {
         match self {
             MugModel::Known { solid, .. } => solid.overlaps(p, &rack.solid, &Pose::IDENTITY, tol),
-            MugModel::Shell { points, radius } => points.iter().any(|q| {
-                let w = p.transform_point(*q);
-                rack.solid.contains(w, radius - tol)
-            }),
+            MugModel::Completed { mug, .. } => Self::completed_depth(mug, p, rack, tol) > tol,
         }
     }
 }
@@ -457,11 +479,11 @@ mod tests {
     }
 
     #[test]
-    fn the_shell_model_sees_the_same_overlaps_as_the_mesh() {
+    fn the_completed_model_sees_the_same_overlaps_as_the_mesh() {
         use rand::SeedableRng;
         let (mug, rack) = fixture();
         let cloud = mug.sample_cloud(1500, &mut ChaCha8Rng::seed_from_u64(4));
-        let shell = MugModel::shell(cloud, 0.003);
+        let shell = MugModel::completed(&cloud, 0.001).unwrap();
         let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
         assert!(
             !shell.overlaps(&hung, &rack, 0.0005),

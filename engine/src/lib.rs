@@ -3,6 +3,7 @@
 //! - [`geometry`]: the one math alias module (f32, glam via parry) and SO(3)/SE(3) maps.
 //! - [`scene`]: procedural mugs and racks, their files, solids, voxels, the success test.
 
+pub mod completion;
 pub mod estimate;
 pub mod gdc;
 pub mod geometry;

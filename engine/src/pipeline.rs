@@ -10,6 +10,7 @@
 use std::collections::HashMap;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use burn::prelude::Device;
@@ -34,8 +35,9 @@ pub struct PipelineConfig {
     /// Reverse-diffusion steps (≤ the trained T); `None` = as trained.
     pub steps: Option<usize>,
     pub gdc: GdcParams,
-    /// Dilation radius of an unknown mug's cloud (m).
-    pub shell_radius: Real,
+    /// How far an unknown mug's completed model is grown to cover sensor
+    /// noise (m, [`crate::completion`]).
+    pub unknown_mug_margin: Real,
     pub max_k: usize,
     pub max_points: usize,
     /// Test hook: panic inside the GDC stage of any query with this seed, to
@@ -44,7 +46,7 @@ pub struct PipelineConfig {
 }
 
 impl PipelineConfig {
-    /// All racks, all mugs known, steps as trained, default GDC, 3 mm shell,
+    /// All racks, all mugs known, steps as trained, default GDC, no extra unknown-mug margin,
     /// the wire limits — what the CLI tools and benches use.
     pub fn defaults(assets: PathBuf, weights: PathBuf) -> PipelineConfig {
         PipelineConfig {
@@ -54,7 +56,7 @@ impl PipelineConfig {
             known_mugs: vec!["*".into()],
             steps: None,
             gdc: GdcParams::default(),
-            shell_radius: 0.003,
+            unknown_mug_margin: 0.0,
             max_k: limits::MAX_K,
             max_points: limits::MAX_POINTS,
             inject_gdc_panic_seed: None,
@@ -198,7 +200,10 @@ pub struct Pipeline {
     pub table: EmbeddingTable,
     pub sampler: Sampler,
     racks: Vec<String>,
-    known: HashMap<String, MugModel>,
+    /// Known mugs' GDC models. With `known_mugs = ["*"]` each is built on the
+    /// first request that names it (the library holds hundreds of mugs and a
+    /// model takes ~15 ms); a listed mug is built at load.
+    known: HashMap<String, OnceLock<MugModel>>,
 }
 
 /// A query that passed validation, with its mug-frame cloud and grounding.
@@ -269,10 +274,15 @@ impl Pipeline {
         } else {
             config.known_mugs.clone()
         };
+        let lazy = config.known_mugs == ["*"];
         let mut known = HashMap::new();
         for id in known_ids {
             let m = assets.mug(&id)?;
-            known.insert(id, MugModel::known(m));
+            let cell = OnceLock::new();
+            if !lazy {
+                let _ = cell.set(MugModel::known(m));
+            }
+            known.insert(id, cell);
         }
         Ok(Pipeline {
             config,
@@ -487,12 +497,24 @@ impl Pipeline {
             .assets
             .rack(&self.racks[v.rack])
             .map_err(|e| PlanError::Internal(e.to_string()))?;
-        let shell;
-        let model = match q.known_mug.as_ref().and_then(|id| self.known.get(id)) {
+        let completed;
+        let known = q.known_mug.as_ref().and_then(|id| {
+            let cell = self.known.get(id)?;
+            let mug = self.assets.mug(id).ok()?;
+            Some(cell.get_or_init(|| MugModel::known(mug)))
+        });
+        let model = match known {
             Some(m) => m,
             None => {
-                shell = MugModel::shell(v.local.clone(), self.config.shell_radius);
-                &shell
+                completed = MugModel::completed(&v.local, self.config.unknown_mug_margin).ok_or_else(|| {
+                    PlanError::Unplannable(format!(
+                        "fewer than 16 of the cloud's {} points have {} neighbours within {} mm, too sparse to model the mug",
+                        v.local.len(),
+                        crate::completion::MIN_NEIGHBOURS,
+                        crate::completion::NEIGHBOUR_RADIUS * 1e3
+                    ))
+                })?;
+                &completed
             }
         };
         let down = q.rack_pose.rotation.inverse() * -Vec3::Z;

@@ -131,6 +131,30 @@ pub fn penetration(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose) -> Real {
     one_way(a, pa, b, pb).max(one_way(b, pb, a, pa))
 }
 
+/// Smallest distance (m) between the surfaces of two solids that do not
+/// interpenetrate, capped at `up_to`: the gap a pose leaves. Measured from
+/// `b`'s surface samples to `a`'s shells (parry's mesh distance), so it is
+/// exact to the sampling of `b`; 0 when they touch or overlap.
+pub fn clearance(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose, up_to: Real) -> Real {
+    if penetration(a, pa, b, pb) > 0.0 {
+        return 0.0;
+    }
+    let to_a = pa.inverse() * *pb;
+    let (lo, hi) = a.bounds();
+    let (lo, hi) = (lo - Vec3::splat(up_to), hi + Vec3::splat(up_to));
+    b.samples
+        .iter()
+        .map(|&p| to_a.transform_point(p))
+        .filter(|p| !(p.cmplt(lo).any() || p.cmpgt(hi).any()))
+        .map(|p| {
+            a.shells
+                .iter()
+                .map(|s| s.mesh.distance_to_local_point(p, true))
+                .fold(up_to, Real::min)
+        })
+        .fold(up_to, Real::min)
+}
+
 /// The connected components of a mesh (triangles sharing vertex indices).
 fn components(mesh: &TriMesh) -> Vec<TriMesh> {
     let n = mesh.vertices.len();

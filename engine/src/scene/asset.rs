@@ -227,6 +227,22 @@ pub struct Rack {
     pub solid: Solid,
     pub voxels: VoxelGrid,
     pub hooks: Vec<Hook>,
+    /// Surface samples of each convex part (parallel to `solid.parts`, at most
+    /// [`RACK_SURFACE_SPACING`] apart): what an unknown mug's completed model
+    /// is tested against ([`crate::completion`]).
+    pub surface: Vec<PartSurface>,
+}
+
+/// Spacing of a rack's surface samples (m): a 0.5 mm deep overlap of a
+/// ≥ 2.5 mm radius tube spans ≥ 3 mm, so it always holds samples.
+pub const RACK_SURFACE_SPACING: Real = 0.0012;
+
+/// One convex part's surface samples and local bounding box.
+#[derive(Debug, Clone)]
+pub struct PartSurface {
+    pub centre: Vec3,
+    pub half: Vec3,
+    pub points: Vec<Vec3>,
 }
 
 fn build_solid(parts: &[Vec<P3>], path: &Path) -> Result<Solid, SceneError> {
@@ -538,12 +554,25 @@ impl Rack {
                 section: h.section,
             })
             .collect();
+        let surface = solid
+            .parts
+            .iter()
+            .map(|p| {
+                let (centre, half) = p.local_box();
+                PartSurface {
+                    centre,
+                    half,
+                    points: p.surface_samples(RACK_SURFACE_SPACING),
+                }
+            })
+            .collect();
         Ok(Rack {
             meta,
             mesh,
             solid,
             voxels,
             hooks,
+            surface,
         })
     }
 

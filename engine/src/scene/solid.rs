@@ -120,6 +120,32 @@ impl ConvexPart {
         self.planes.iter().all(|&(n, d)| n.dot(p) <= d + margin)
     }
 
+    /// Points on the part's surface no farther than `spacing` apart: each hull
+    /// triangle's barycentric lattice (deterministic, no RNG).
+    pub fn surface_samples(&self, spacing: Real) -> Vec<Vec3> {
+        let Ok((verts, tris)) = parry3d::transformation::try_convex_hull(&self.points) else {
+            return self.points.clone();
+        };
+        let mut out = verts.clone();
+        for t in &tris {
+            let [a, b, c] = t.map(|i| verts[i as usize]);
+            let longest = a.distance(b).max(b.distance(c)).max(c.distance(a));
+            let n = (longest / spacing).ceil().max(1.0) as usize;
+            for i in 0..=n {
+                for j in 0..=n - i {
+                    let (u, v) = (i as Real / n as Real, j as Real / n as Real);
+                    out.push(a + (b - a) * u + (c - a) * v);
+                }
+            }
+        }
+        out
+    }
+
+    /// Local AABB `(centre, half)`.
+    pub fn local_box(&self) -> (Vec3, Vec3) {
+        (self.centre, self.half)
+    }
+
     /// World AABB `(centre, half)` of this part placed at `pose`.
     fn world_box(&self, pose: &Pose) -> (Vec3, Vec3) {
         let m = crate::geometry::Mat3::from_quat(pose.rotation);

@@ -37,7 +37,7 @@ use serde_json::{Value, json};
 
 use crate::dataset::demos::{DemoParams, Variant, demos_for_pair, pair_rng};
 use crate::dataset::samples::{CloudOptions, observe};
-use crate::judge::{MeshSolid, penetration};
+use crate::judge::{MeshSolid, clearance, penetration};
 use crate::physics::drop_test;
 use crate::plot::{Chart, Series};
 
@@ -176,6 +176,50 @@ struct Outcome {
     eps_r: f64,
     eps_t: f64,
     ms: f64,
+    /// The collision model's flag against the judge, for the one raw sample
+    /// and the top answer: (true penetration, or minus the clearance; flagged).
+    flag_raw: Option<(f64, bool)>,
+    flag_top: Option<(f64, bool)>,
+}
+
+/// Poses within this distance of contact (m) count apart in the collision
+/// model's confusion: a 1 mm sensor cannot tell 1 mm of overlap from 1 mm of gap.
+const CONTACT_BAND: f64 = 0.001;
+
+/// (flagged, n) of the truly deep poses, (kept free, n) of the truly clear ones.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Confusion {
+    deep: (usize, usize),
+    clear: (usize, usize),
+}
+
+impl Confusion {
+    fn of(checks: impl Iterator<Item = (f64, bool)>) -> Confusion {
+        let mut c = Confusion::default();
+        for (truth, flagged) in checks {
+            if truth > CONTACT_BAND {
+                c.deep.1 += 1;
+                c.deep.0 += flagged as usize;
+            } else if truth < -CONTACT_BAND {
+                c.clear.1 += 1;
+                c.clear.0 += !flagged as usize;
+            }
+        }
+        c
+    }
+
+    fn cell(pair: (usize, usize)) -> String {
+        if pair.1 == 0 {
+            "–".into()
+        } else {
+            format!(
+                "{}/{} ({:.0} %)",
+                pair.0,
+                pair.1,
+                100.0 * pair.0 as f64 / pair.1 as f64
+            )
+        }
+    }
 }
 
 /// A Wilson 95 % interval for `p` over `n` independent units.
@@ -212,6 +256,8 @@ struct Row {
     ms: f64,
     /// Top candidates per (hook, side).
     modes: BTreeMap<String, usize>,
+    flag_raw: Confusion,
+    flag_top: Confusion,
 }
 
 fn summarise(label: &str, o: &[Outcome]) -> Row {
@@ -251,6 +297,8 @@ fn summarise(label: &str, o: &[Outcome]) -> Row {
         rejected: frac(&|x| x.rejected),
         ms: mean(&|x| x.ms),
         modes,
+        flag_raw: Confusion::of(o.iter().filter_map(|x| x.flag_raw)),
+        flag_top: Confusion::of(o.iter().filter_map(|x| x.flag_top)),
     }
 }
 
@@ -259,7 +307,12 @@ fn row_json(r: &Row) -> Value {
            "top1_raw": r.nt_top, "sr_total": r.sr_total, "sr_total_wilson95": [r.ci.0, r.ci.1],
            "drop_test": r.drop, "settle_mm": r.settle_mm, "right_hook": r.right_hook, "t_avg": r.t_avg,
            "eps_r_deg": r.eps_r, "eps_t_m": r.eps_t, "rejected": r.rejected, "latency_ms": r.ms,
-           "top1_modes": r.modes})
+           "top1_modes": r.modes,
+           "collision_flags": {
+               "one_raw_sample": {"deep_flagged": r.flag_raw.deep.0, "deep": r.flag_raw.deep.1,
+                                  "clear_kept_free": r.flag_raw.clear.0, "clear": r.flag_raw.clear.1},
+               "top_answer": {"deep_flagged": r.flag_top.deep.0, "deep": r.flag_top.deep.1,
+                              "clear_kept_free": r.flag_top.clear.0, "clear": r.flag_top.clear.1}}})
 }
 
 /// Physics demos (rack frame) per (mug, rack, hook): the ground truth of ε_R, ε_t.
@@ -435,6 +488,17 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
     let (eps_r, eps_t) = demos
         .error(&t.mug, &t.rack, &hooks, &in_rack)
         .unwrap_or((f64::NAN, f64::NAN));
+    // The collision model's verdict against the judge's (signed: depth, or −gap).
+    let signed = |g: &Pose| {
+        let d = penetration(mug_solid, g, rack_solid, &rack_pose) as f64;
+        if d > 0.0 {
+            d
+        } else {
+            -(clearance(mug_solid, g, rack_solid, &rack_pose, (2.0 * CONTACT_BAND) as f32) as f64)
+        }
+    };
+    let flag_raw = raw.candidates.get(one).map(|c| (signed(&robot(c)), c.overlap));
+    let flag_top = Some((signed(&placed), best.overlap));
     let d = drop_test(mug, &placed, rack, &rack_pose);
     let drop = d.hangs && t.hook.is_none_or(|h| d.hook == Some(h));
     Outcome {
@@ -453,6 +517,8 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         eps_r,
         eps_t,
         ms,
+        flag_raw,
+        flag_top,
     }
 }
 
@@ -678,6 +744,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
         for (split, mugs) in [("unseen instances", &unseen), ("out-of-family mugs", &ood)] {
             let mut rows = Vec::new();
+            let mut flag_rows = Vec::new();
             for (i, &(setting, proposals)) in settings.iter().enumerate() {
                 let t = trials_for(mugs, &racks, &each_hook, 10 + i as u64, setting);
                 let mut label = setting.label();
@@ -711,6 +778,13 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                     pct(r.rejected),
                     format!("{:.0}", r.ms),
                 ]);
+                flag_rows.push(vec![
+                    rows.last().expect("pushed above")[0].clone(),
+                    Confusion::cell(r.flag_raw.deep),
+                    Confusion::cell(r.flag_raw.clear),
+                    Confusion::cell(r.flag_top.deep),
+                    Confusion::cell(r.flag_top.clear),
+                ]);
                 let mut j = row_json(&r);
                 j["split"] = json!(split);
                 js.push(j);
@@ -733,6 +807,19 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                     "ms per plan",
                 ],
                 &rows,
+            );
+            body += &format!(
+                "\nThe collision model's overlap flag against the judge ({split}): of the poses that truly penetrate the rack by more than 1 mm, how many it flags; of those truly clear of it by 1 mm or more, how many it keeps free (within 1 mm of contact either verdict is defensible with a 1 mm sensor). An unknown mug is checked with its completed model (`engine::completion`), a known one with its exact solid.\n\n"
+            );
+            body += &md_table(
+                &[
+                    "setting",
+                    "one raw sample > 1 mm deep: flagged",
+                    "one raw sample clear: kept free",
+                    "top answer > 1 mm deep: flagged",
+                    "top answer clear: kept free",
+                ],
+                &flag_rows,
             );
             body += "\n";
         }

@@ -1,0 +1,515 @@
+//! Completing an unknown mug from the points a camera saw (DESIGN §9).
+//!
+//! A request without a mesh gives GDC only the observed cloud, in the mug frame
+//! (body axis +z, bottom at the origin, handle toward +x in the plane y = 0).
+//! One depth camera sees about a quarter of the surface: the far wall, the far
+//! side of the handle tube and, from the front, the inner face of the handle
+//! loop — the face that bounds the opening the hook must pass — are hidden. A
+//! collision model made of the visible points alone lets a rod sink into the
+//! hidden side of the tube unflagged. Two facts about mugs complete it:
+//!
+//! - **The body is a solid of revolution.** Its outer radius per height comes
+//!   from the points seen anywhere around it, outside the handle's sector. The
+//!   cavity is *not* modelled (a single view rarely shows the wall's thickness):
+//!   the body is solid up to its rim, which is conservative — a hook never needs
+//!   to enter the cup to hang it.
+//! - **The handle is a tube whose loop lies in the mug's plane y = 0**, so it is
+//!   mirror-symmetric: the model is a slab |y| ≤ ρ over the loop's footprint in
+//!   the xz-plane. A visible tube point at height |y| above that plane lies
+//!   s = √(ρ² − y²) from the tube's centreline in xz (0 on the side faces, ρ on
+//!   the front face); the centreline is placed s from the point, on the side
+//!   where the other points of the tube lie (inward, toward the opening, when
+//!   they give no side: a front view sees the loop's outer face), and the
+//!   footprint is the union of disks of radius ρ around those centreline points.
+//!
+//! Flying pixels (isolated points far off the surface) would put a tube across
+//! the opening, so a point counts only with [`MIN_NEIGHBOURS`] others within
+//! [`NEIGHBOUR_RADIUS`]. `margin` grows every part of the model to cover sensor
+//! noise. The model's accuracy against the true meshes is measured by the
+//! confusion test in `lab/tests/completion.rs` and reported in EVAL.md.
+//!
+//! What it cannot do: complete a handle the camera did not see at all (a view
+//! from behind the mug). Then only the body is modelled, and the answer's
+//! overlap flag cannot speak for the handle.
+
+use std::collections::HashMap;
+
+use crate::geometry::{Real, Vec3};
+
+/// Height bins of the body profile (m).
+const BIN: Real = 0.004;
+/// Footprint grid of the handle (m).
+const CELL: Real = 0.001;
+/// Outlier rejection: a point needs this many other points this close (m).
+pub const MIN_NEIGHBOURS: usize = 2;
+pub const NEIGHBOUR_RADIUS: Real = 0.006;
+/// Half-angle of the sector around +x that may hold the handle (body points
+/// are taken outside it).
+const HANDLE_SECTOR_DEG: Real = 55.0;
+/// A point counts as handle when it stands this far out of the body (m).
+const HANDLE_STANDOFF: Real = 0.002;
+/// A footprint cell belongs to the handle when this many points' disks cover
+/// it: one noisy point cannot push the boundary into the opening.
+const VOTES: usize = 2;
+/// The tube's radius is this quantile of the handle points' distances from
+/// the plane y = 0 (side-face points lie at the radius, front-face points
+/// inside it; noise makes the quantile a little larger than the radius).
+const TUBE_QUANTILE: Real = 0.9;
+/// The sensor noise the handle's centreline placement allows for (m): about
+/// 1.5 σ of a 1 mm depth camera.
+const NOISE_ALLOWANCE: Real = 0.0015;
+/// Thinnest and thickest tube half-width accepted from the points (m).
+const RHO_RANGE: (Real, Real) = (0.002, 0.012);
+
+/// The handle's slab: |y| ≤ `half_width` over a footprint in the xz-plane.
+#[derive(Debug, Clone)]
+struct HandleSlab {
+    x0: Real,
+    z0: Real,
+    nx: usize,
+    nz: usize,
+    /// Per cell: how deep the cell centre lies inside the footprint (m, ≤ 0 outside).
+    depth: Vec<Real>,
+    half_width: Real,
+}
+
+impl HandleSlab {
+    fn depth_at(&self, p: Vec3) -> Real {
+        let slab = self.half_width - p.y.abs();
+        if slab <= 0.0 {
+            return slab;
+        }
+        let (i, k) = (((p.x - self.x0) / CELL).floor(), ((p.z - self.z0) / CELL).floor());
+        if i < 0.0 || k < 0.0 || i as usize >= self.nx || k as usize >= self.nz {
+            return -1.0;
+        }
+        self.depth[k as usize * self.nx + i as usize].min(slab)
+    }
+}
+
+/// An unknown mug completed from its observed cloud (mug frame).
+#[derive(Debug, Clone)]
+pub struct CompletedMug {
+    /// Outer radius (margin included) of each [`BIN`]-high slice from z = 0.
+    radius: Vec<Real>,
+    /// Rim height, margin included.
+    height: Real,
+    margin: Real,
+    handle: Option<HandleSlab>,
+    lo: Vec3,
+    hi: Vec3,
+    /// Points kept after outlier rejection, and how many were handle points.
+    pub kept: usize,
+    pub handle_points: usize,
+}
+
+/// Indices of the points with at least [`MIN_NEIGHBOURS`] others within
+/// [`NEIGHBOUR_RADIUS`] (a hash grid of that cell size).
+fn supported(points: &[Vec3]) -> Vec<bool> {
+    let key = |p: Vec3| {
+        let c = (p / NEIGHBOUR_RADIUS).floor();
+        (c.x as i64, c.y as i64, c.z as i64)
+    };
+    let mut grid: HashMap<(i64, i64, i64), Vec<usize>> = HashMap::new();
+    for (i, p) in points.iter().enumerate() {
+        grid.entry(key(*p)).or_default().push(i);
+    }
+    let r2 = NEIGHBOUR_RADIUS * NEIGHBOUR_RADIUS;
+    points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let (a, b, c) = key(*p);
+            let mut n = 0;
+            for da in -1..=1 {
+                for db in -1..=1 {
+                    for dc in -1..=1 {
+                        if let Some(v) = grid.get(&(a + da, b + db, c + dc)) {
+                            n += v
+                                .iter()
+                                .filter(|&&j| j != i && points[j].distance_squared(*p) <= r2)
+                                .count();
+                        }
+                    }
+                }
+            }
+            n >= MIN_NEIGHBOURS
+        })
+        .collect()
+}
+
+/// The direction toward the camera (mug frame) of a single view, from the
+/// body points it saw: every visible point's surface normal faces the camera,
+/// so their mean points at it. Outer-wall points face radially out, the
+/// bottom's underside down, points inside the cup (its far inner wall and
+/// inner bottom, seen over the rim) radially in and up. `None` when the
+/// normals cancel out — a cloud of the whole surface, with no one camera.
+fn view_direction(body: &[Vec3], radius: &dyn Fn(Real) -> Real, rim: Real) -> Option<Vec3> {
+    let mut sum = Vec3::ZERO;
+    for p in body {
+        let r = p.x.hypot(p.y);
+        let radial = if r > 1e-6 {
+            Vec3::new(p.x / r, p.y / r, 0.0)
+        } else {
+            Vec3::ZERO
+        };
+        let wall = radius(p.z);
+        let n = if r >= wall - 0.0025 {
+            radial
+        } else if p.z < 0.002 {
+            -Vec3::Z
+        } else if p.z < rim - 0.002 {
+            (Vec3::Z - radial).normalize()
+        } else {
+            Vec3::Z
+        };
+        sum += n;
+    }
+    let mean = sum / body.len().max(1) as Real;
+    (mean.length() > 0.3).then(|| mean.normalize())
+}
+
+/// `q`-quantile of `v` (sorted in place); `None` when empty.
+fn quantile(v: &mut [Real], q: Real) -> Option<Real> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(Real::total_cmp);
+    Some(v[((v.len() - 1) as Real * q).round() as usize])
+}
+
+impl CompletedMug {
+    /// Complete the mug seen as `cloud` (mug frame); `margin` (m) grows the
+    /// model everywhere. Returns `None` when fewer than 16 points survive
+    /// outlier rejection (the pipeline refuses such clouds earlier).
+    pub fn from_cloud(cloud: &[Vec3], margin: Real) -> Option<CompletedMug> {
+        let keep = supported(cloud);
+        let pts: Vec<Vec3> = cloud
+            .iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(p, _)| *p)
+            .collect();
+        if pts.len() < 16 {
+            return None;
+        }
+        let sector = HANDLE_SECTOR_DEG.to_radians();
+        let in_sector = |p: &Vec3| p.y.atan2(p.x).abs() <= sector;
+        // Body points: outside the handle's sector, or farther from the plane
+        // y = 0 than any handle tube reaches (the body is round, so they
+        // inform its radius as well as any).
+        let mut body: Vec<Vec3> = pts
+            .iter()
+            .copied()
+            .filter(|p| !in_sector(p) || p.y.abs() > RHO_RANGE.1)
+            .collect();
+        if body.len() < 16 {
+            // A view that shows only the handle's side: every point informs the body.
+            body = pts.clone();
+        }
+        // Rim: the highest body points (a robust maximum).
+        let mut hs: Vec<Real> = body.iter().map(|p| p.z).collect();
+        let rim = quantile(&mut hs, 0.99).unwrap_or(0.0).max(BIN);
+        let bins = (rim / BIN).ceil() as usize + 1;
+        // Per slice, the second-largest radius (one stray point does not count).
+        let mut top2 = vec![(Real::NEG_INFINITY, Real::NEG_INFINITY); bins];
+        for p in &body {
+            if p.z < -margin - BIN {
+                continue;
+            }
+            let b = ((p.z.max(0.0)) / BIN).floor() as usize;
+            let Some(t) = top2.get_mut(b) else { continue };
+            let r = p.x.hypot(p.y);
+            if r > t.0 {
+                *t = (r, t.0);
+            } else if r > t.1 {
+                t.1 = r;
+            }
+        }
+        let observed: Vec<Option<Real>> = top2
+            .iter()
+            .map(|&(a, b)| {
+                if b.is_finite() {
+                    Some(b)
+                } else {
+                    a.is_finite().then_some(a)
+                }
+            })
+            .collect();
+        // Unobserved slices: interpolate between the nearest observed ones.
+        let known: Vec<(usize, Real)> = observed
+            .iter()
+            .enumerate()
+            .filter_map(|(i, r)| r.map(|r| (i, r)))
+            .collect();
+        if known.is_empty() {
+            return None;
+        }
+        let filled: Vec<Real> = (0..bins)
+            .map(|i| {
+                let after = known.partition_point(|&(j, _)| j < i);
+                match (after.checked_sub(1).map(|k| known[k]), known.get(after)) {
+                    (_, Some(&(j, r))) if j == i => r,
+                    (Some((j0, r0)), Some(&(j1, r1))) => {
+                        r0 + (r1 - r0) * (i - j0) as Real / (j1 - j0) as Real
+                    }
+                    (Some((_, r)), None) | (None, Some(&(_, r))) => r,
+                    (None, None) => unreachable!("known is not empty"),
+                }
+            })
+            .collect();
+        // Each slice takes the widest of itself and its neighbours (noise, slope).
+        let radius: Vec<Real> = (0..bins)
+            .map(|i| {
+                let lo = i.saturating_sub(1);
+                let hi = (i + 1).min(bins - 1);
+                filled[lo..=hi].iter().copied().fold(0.0, Real::max) + margin
+            })
+            .collect();
+        let body_radius = |z: Real| radius[((z.max(0.0) / BIN) as usize).min(bins - 1)] - margin;
+        // Handle points: in the sector, standing clear of the body.
+        let handle_pts: Vec<Vec3> = pts
+            .iter()
+            .copied()
+            .filter(|p| {
+                p.x > 0.0
+                    && in_sector(p)
+                    && p.y.abs() <= RHO_RANGE.1
+                    && p.z > -margin
+                    && p.x.hypot(p.y) > body_radius(p.z) + HANDLE_STANDOFF
+            })
+            .collect();
+        let view = view_direction(&body, &body_radius, rim);
+        let handle = Self::handle_slab(&handle_pts, view, margin);
+        let r_max = radius.iter().copied().fold(0.0, Real::max);
+        let mut lo = Vec3::new(-r_max, -r_max, -margin);
+        let mut hi = Vec3::new(r_max, r_max, rim + margin);
+        if let Some(h) = &handle {
+            lo = lo.min(Vec3::new(h.x0, -h.half_width, h.z0));
+            hi = hi.max(Vec3::new(
+                h.x0 + h.nx as Real * CELL,
+                h.half_width,
+                h.z0 + h.nz as Real * CELL,
+            ));
+        }
+        Some(CompletedMug {
+            radius,
+            height: rim + margin,
+            margin,
+            handle,
+            lo,
+            hi,
+            kept: pts.len(),
+            handle_points: handle_pts.len(),
+        })
+    }
+
+    fn handle_slab(points: &[Vec3], view: Option<Vec3>, margin: Real) -> Option<HandleSlab> {
+        if points.len() < 3 {
+            return None;
+        }
+        let mut ys: Vec<Real> = points.iter().map(|p| p.y.abs()).collect();
+        let rho = quantile(&mut ys, TUBE_QUANTILE)?.clamp(RHO_RANGE.0, RHO_RANGE.1);
+        let proj: Vec<(Real, Real)> = points.iter().map(|p| (p.x, p.z)).collect();
+        let n = proj.len() as Real;
+        let centroid = proj
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+        // Centreline points: s from each point along the loop's in-plane
+        // normal there (from the neighbours' spread), on the side that makes
+        // the point face the camera; when the view cannot tell (no single view,
+        // or a normal across the line of sight), on the side where the
+        // neighbours lie, and else toward the loop's centre (the opening).
+        let reach = 2.0 * rho + 0.002;
+        let centres: Vec<(Real, Real)> = points
+            .iter()
+            .zip(&proj)
+            .map(|(p, &(x, z))| {
+                // |y| is noisy and ρ is estimated from the same noisy |y|: shrink
+                // ρ by the noise allowance here, or a side-face point that noise
+                // moved 1 mm toward the plane would be shifted √(2ρ) mm.
+                let rs = (rho - NOISE_ALLOWANCE).max(0.0);
+                let s = (rs * rs - p.y * p.y).max(0.0).sqrt();
+                if s < 1e-4 {
+                    return (x, z);
+                }
+                let near: Vec<(Real, Real)> = proj
+                    .iter()
+                    .filter(|q| (q.0 - x).hypot(q.1 - z) <= reach)
+                    .map(|q| (q.0 - x, q.1 - z))
+                    .collect();
+                // In-plane normal: across the neighbours' principal direction.
+                let (sxx, sxz, szz) = near.iter().fold((0.0, 0.0, 0.0), |a, d| {
+                    (a.0 + d.0 * d.0, a.1 + d.0 * d.1, a.2 + d.1 * d.1)
+                });
+                let angle = 0.5 * (2.0 * sxz).atan2(sxx - szz);
+                let mut normal = (-angle.sin(), angle.cos());
+                if near.len() < 3 {
+                    let (dx, dz) = (centroid.0 - x, centroid.1 - z);
+                    let len = dx.hypot(dz).max(1e-9);
+                    normal = (dx / len, dz / len);
+                }
+                // Orient it toward the loop's centre.
+                if (centroid.0 - x) * normal.0 + (centroid.1 - z) * normal.1 < 0.0 {
+                    normal = (-normal.0, -normal.1);
+                }
+                let toward = |side: Real| (x + side * s * normal.0, z + side * s * normal.1);
+                if let Some(d) = view {
+                    // The surface normal at p is p − c (over ρ): it must face the camera.
+                    let facing = |side: Real| -side * s * (normal.0 * d.x + normal.1 * d.z) + p.y * d.y;
+                    let (inward, outward) = (facing(1.0), facing(-1.0));
+                    if (inward - outward).abs() > 0.3 * s {
+                        return toward(if inward > outward { 1.0 } else { -1.0 });
+                    }
+                }
+                let spread: Real = near.iter().map(|d| d.0 * normal.0 + d.1 * normal.1).sum::<Real>()
+                    / near.len().max(1) as Real;
+                toward(if spread < -0.5 * s { -1.0 } else { 1.0 })
+            })
+            .collect();
+        let r = rho + margin;
+        let (mut x0, mut z0, mut x1, mut z1) = (
+            Real::INFINITY,
+            Real::INFINITY,
+            Real::NEG_INFINITY,
+            Real::NEG_INFINITY,
+        );
+        for &(x, z) in &centres {
+            x0 = x0.min(x - r);
+            z0 = z0.min(z - r);
+            x1 = x1.max(x + r);
+            z1 = z1.max(z + r);
+        }
+        let (x0, z0) = (x0 - CELL, z0 - CELL);
+        let nx = ((x1 - x0) / CELL).ceil() as usize + 2;
+        let nz = ((z1 - z0) / CELL).ceil() as usize + 2;
+        // Each cell keeps its VOTES deepest disk depths; the footprint's depth
+        // is the last of them, so one noisy point cannot push the boundary.
+        let votes = VOTES;
+        let mut top: Vec<Real> = vec![-1.0; nx * nz * votes];
+        let span = (r / CELL).ceil() as isize + 1;
+        for &(cx, cz) in &centres {
+            let (ci, ck) = (((cx - x0) / CELL) as isize, ((cz - z0) / CELL) as isize);
+            for k in (ck - span).max(0)..=(ck + span).min(nz as isize - 1) {
+                for i in (ci - span).max(0)..=(ci + span).min(nx as isize - 1) {
+                    let (px, pz) = (x0 + (i as Real + 0.5) * CELL, z0 + (k as Real + 0.5) * CELL);
+                    let mut d = r - (px - cx).hypot(pz - cz);
+                    let at = (k as usize * nx + i as usize) * votes;
+                    for slot in &mut top[at..at + votes] {
+                        if d > *slot {
+                            std::mem::swap(&mut d, slot);
+                        }
+                    }
+                }
+            }
+        }
+        let depth: Vec<Real> = top.chunks(votes).map(|c| c[votes - 1]).collect();
+        Some(HandleSlab {
+            x0,
+            z0,
+            nx,
+            nz,
+            depth,
+            half_width: rho + margin,
+        })
+    }
+
+    /// Local bounds `(min, max)` of the model.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        (self.lo, self.hi)
+    }
+
+    /// The handle slab's half-width (tube radius + margin), when a handle was seen.
+    pub fn handle_half_width(&self) -> Option<Real> {
+        self.handle.as_ref().map(|h| h.half_width)
+    }
+
+    /// Whether a handle was seen (and so is modelled).
+    pub fn has_handle(&self) -> bool {
+        self.handle.is_some()
+    }
+
+    /// How deep a mug-frame point lies inside the completed mug (m, ≤ 0 outside).
+    pub fn depth(&self, p: Vec3) -> Real {
+        let (body, handle) = self.depth_by_part(p);
+        body.max(handle)
+    }
+
+    /// [`Self::depth`] in the body and in the handle, apart.
+    pub fn depth_by_part(&self, p: Vec3) -> (Real, Real) {
+        if p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
+            return (-1.0, -1.0);
+        }
+        let z = p.z + self.margin;
+        let body = if z < 0.0 || p.z > self.height {
+            -1.0
+        } else {
+            let bin = ((p.z.max(0.0) / BIN) as usize).min(self.radius.len() - 1);
+            (self.radius[bin] - p.x.hypot(p.y)).min(z).min(self.height - p.z)
+        };
+        (body, self.handle.as_ref().map_or(-1.0, |h| h.depth_at(p)))
+    }
+
+    /// Samples of the completed mug's outer layer (within `layer` m of its
+    /// surface) on a grid of `cell` m: C_GDC's volume samples.
+    pub fn layer_samples(&self, cell: Real, layer: Real) -> Vec<Vec3> {
+        let n = ((self.hi - self.lo) / cell).ceil();
+        let mut out = Vec::new();
+        for k in 0..n.z as usize {
+            for j in 0..n.y as usize {
+                for i in 0..n.x as usize {
+                    let p = self.lo + (Vec3::new(i as Real, j as Real, k as Real) + 0.5) * cell;
+                    let d = self.depth(p);
+                    if d > 0.0 && d <= layer {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn a_full_cloud_of_a_mug_completes_to_a_model_that_contains_its_surface_and_keeps_the_opening() {
+        let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 0).unwrap();
+        let cloud = mug.sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(1));
+        let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+        assert!(m.has_handle(), "{} handle points", m.handle_points);
+        // The surface lies inside, or within a millimetre of, the model.
+        let surface = mug.sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(2));
+        let outside = surface.iter().filter(|p| m.depth(**p) < -0.001).count();
+        assert!(
+            outside < 30,
+            "{outside} of 3000 surface points lie outside the model"
+        );
+        // The opening's centre is free.
+        let c = mug.opening_centre().unwrap();
+        assert!(m.depth(c) < 0.0, "opening centre at depth {}", m.depth(c));
+        // Far points are outside; the body's axis is inside.
+        assert!(m.depth(Vec3::new(0.3, 0.0, 0.05)) < 0.0);
+        assert!(m.depth(Vec3::new(0.0, 0.0, 0.05)) > 0.01);
+    }
+
+    #[test]
+    fn an_isolated_point_is_not_part_of_the_model() {
+        let mut pts: Vec<Vec3> = (0..40)
+            .flat_map(|i| {
+                (0..8).map(move |k| {
+                    let a = i as Real * 0.1;
+                    Vec3::new(0.04 * a.cos(), 0.04 * a.sin(), 0.004 * k as Real)
+                })
+            })
+            .collect();
+        pts.push(Vec3::new(0.07, 0.0, 0.02));
+        let kept = supported(&pts);
+        assert!(!kept[pts.len() - 1], "the flying pixel is dropped");
+        assert!(kept[..pts.len() - 1].iter().all(|k| *k));
+    }
+}
