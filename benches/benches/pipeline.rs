@@ -55,18 +55,45 @@ fn bench(c: &mut Criterion) {
         .map(|_| compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, -0.012)), &hung))
         .collect();
     let params = GdcParams::default();
-    let mut g = c.benchmark_group("gdc");
-    g.bench_function("1 free candidate (overlap test + C_GDC)", |b| {
-        b.iter(|| correct_and_rank(&model, black_box(&free[..1]), rack, -Vec3::Z, &params, 1, None).unwrap())
-    });
-    g.bench_function("32 free candidates (overlap test + C_GDC)", |b| {
-        b.iter(|| correct_and_rank(&model, black_box(&free), rack, -Vec3::Z, &params, 1, None).unwrap())
-    });
-    g.sample_size(10);
-    g.bench_function("32 overlapping candidates (correction loop)", |b| {
-        b.iter(|| correct_and_rank(&model, black_box(&sunk), rack, -Vec3::Z, &params, 1, None).unwrap())
-    });
-    g.finish();
+    // The same mug unknown: completed from one camera view of it.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let eye = lhgd_engine::scene::sensor::random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
+    let view: Vec<Vec3> = mug
+        .rays
+        .view(eye, 1024, &mut rng)
+        .unwrap()
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect();
+    let completed = MugModel::completed(&view, 0.0).unwrap();
+    for (name, model) in [
+        ("known mesh", &model),
+        ("unknown, completed from one view", &completed),
+    ] {
+        let mut g = c.benchmark_group(format!("gdc, {name}"));
+        g.bench_function("1 free candidate (overlap test + C_GDC)", |b| {
+            b.iter(|| {
+                correct_and_rank(model, black_box(&free[..1]), rack, -Vec3::Z, &params, 1, None).unwrap()
+            })
+        });
+        g.bench_function("32 free candidates (overlap test + C_GDC)", |b| {
+            b.iter(|| correct_and_rank(model, black_box(&free), rack, -Vec3::Z, &params, 1, None).unwrap())
+        });
+        g.sample_size(10);
+        g.bench_function("32 overlapping candidates (correction loop)", |b| {
+            b.iter(|| correct_and_rank(model, black_box(&sunk), rack, -Vec3::Z, &params, 1, None).unwrap())
+        });
+        g.finish();
+    }
+    g_completion(c, &view);
+}
+
+/// Building the completed model itself (once per unknown-mug request).
+fn g_completion(c: &mut Criterion, view: &[Vec3]) {
+    c.bench_function(
+        "completion: CompletedMug + C_GDC samples from a 1024-point view",
+        |b| b.iter(|| MugModel::completed(black_box(view), 0.0).unwrap()),
+    );
 }
 
 criterion_group!(benches, bench);

@@ -115,21 +115,19 @@ impl MugModel {
     }
 
     /// Deepest rack surface sample inside the completed mug at `p` (rack
-    /// frame), stopping once one exceeds `stop`; parts whose box cannot reach
-    /// the mug's box are skipped.
+    /// frame), stopping once one exceeds `stop`; chunks of samples whose
+    /// bounding sphere misses the mug's box are skipped.
     fn completed_depth(mug: &CompletedMug, p: &Pose, rack: &Rack, stop: Real) -> Real {
         let (lo, hi) = mug.bounds();
-        let (centre, half) = ((lo + hi) * 0.5, (hi - lo) * 0.5);
-        let m = crate::geometry::Mat3::from_quat(p.rotation);
-        let abs = crate::geometry::Mat3::from_cols(m.x_axis.abs(), m.y_axis.abs(), m.z_axis.abs());
-        let (wc, wh) = (p.transform_point(centre), abs * half);
         let to_mug = p.inverse();
         let mut deepest: Real = 0.0;
-        for part in &rack.surface {
-            if ((wc - part.centre).abs() - (wh + part.half)).max_element() > 0.0 {
+        for chunk in &rack.surface {
+            let c = to_mug.transform_point(chunk.centre);
+            let r = Vec3::splat(chunk.radius);
+            if c.cmplt(lo - r).any() || c.cmpgt(hi + r).any() {
                 continue;
             }
-            for s in &part.points {
+            for s in &chunk.points {
                 let d = mug.depth(to_mug.transform_point(*s));
                 if d > deepest {
                     deepest = d;

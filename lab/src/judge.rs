@@ -131,28 +131,23 @@ pub fn penetration(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose) -> Real {
     one_way(a, pa, b, pb).max(one_way(b, pb, a, pa))
 }
 
-/// Smallest distance (m) between the surfaces of two solids that do not
-/// interpenetrate, capped at `up_to`: the gap a pose leaves. Measured from
-/// `b`'s surface samples to `a`'s shells (parry's mesh distance), so it is
-/// exact to the sampling of `b`; 0 when they touch or overlap.
-pub fn clearance(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose, up_to: Real) -> Real {
+/// Whether two solids that do not interpenetrate are at least `gap` apart:
+/// no surface sample of `b` lies within `gap` of `a`'s shells (parry's mesh
+/// distance, only for samples inside a shell's box grown by `gap`; it stops
+/// at the first sample that is closer). False when they touch or overlap.
+pub fn clear_by(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose, gap: Real) -> bool {
     if penetration(a, pa, b, pb) > 0.0 {
-        return 0.0;
+        return false;
     }
     let to_a = pa.inverse() * *pb;
-    let (lo, hi) = a.bounds();
-    let (lo, hi) = (lo - Vec3::splat(up_to), hi + Vec3::splat(up_to));
-    b.samples
-        .iter()
-        .map(|&p| to_a.transform_point(p))
-        .filter(|p| !(p.cmplt(lo).any() || p.cmpgt(hi).any()))
-        .map(|p| {
-            a.shells
-                .iter()
-                .map(|s| s.mesh.distance_to_local_point(p, true))
-                .fold(up_to, Real::min)
+    let grow = Vec3::splat(gap);
+    !b.samples.iter().any(|&p| {
+        let p = to_a.transform_point(p);
+        a.shells.iter().any(|s| {
+            !(p.cmplt(s.lo - grow).any() || p.cmpgt(s.hi + grow).any())
+                && s.mesh.distance_to_local_point(p, true) < gap
         })
-        .fold(up_to, Real::min)
+    })
 }
 
 /// The connected components of a mesh (triangles sharing vertex indices).

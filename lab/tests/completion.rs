@@ -14,7 +14,7 @@
 use std::path::Path;
 
 use lhgd::dataset::samples::{CloudOptions, observe};
-use lhgd::judge::{MeshSolid, clearance, penetration};
+use lhgd::judge::{MeshSolid, clear_by, penetration};
 use lhgd_engine::gdc::MugModel;
 use lhgd_engine::geometry::{Pose, Real, Vec3, compose, pose, random_unit_vector, so3_exp};
 use lhgd_engine::scene::mug::MugSplit;
@@ -44,7 +44,7 @@ struct Counts {
 }
 
 impl Counts {
-    /// `truth`: penetration (> 0) or minus the clearance (≤ 0).
+    /// `truth`: penetration (> 0), 0 within [`BAND`] of contact, < −[`BAND`] when clear.
     fn add(&mut self, truth: Real, flagged: bool) {
         let (hit, n, right) = if truth > BAND {
             (&mut self.deep.0, &mut self.deep.1, flagged)
@@ -118,8 +118,10 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
                 let deep = penetration(&judge, &about, rack_judge, &Pose::IDENTITY);
                 let truth = if deep > 0.0 {
                     deep
+                } else if clear_by(&judge, &about, rack_judge, &Pose::IDENTITY, BAND) {
+                    -2.0 * BAND
                 } else {
-                    -clearance(&judge, &about, rack_judge, &Pose::IDENTITY, 2.0 * BAND)
+                    0.0
                 };
                 let flagged = model.overlaps(&about, rack, 0.0005);
                 new.add(truth, flagged);

@@ -93,8 +93,8 @@ fn estimated_mug_frames_are_close_on_full_clouds() {
 
 /// The same estimator on one depth camera's view (1 mm noise): the weak spot
 /// the generalisation issue (#14) measures. Printed for the README; the bounds
-/// are today's, so a regression fails — the target (median ≤ 5°, ≤ 5 % beyond
-/// 20°) is not met yet.
+/// on unseen instances are today's (median 3.4°, 12 % beyond 20°), so a
+/// regression fails — the target (≤ 5 % beyond 20°) is not met yet.
 #[test]
 fn estimated_mug_frames_on_single_views_are_measured() {
     for split in [MugSplit::Unseen, MugSplit::OutOfFamily] {
@@ -110,5 +110,10 @@ fn estimated_mug_frames_on_single_views_are_measured() {
             median(&trans),
         );
         assert!(!rot.is_empty(), "{split:?}: every single view refused");
+        if split == MugSplit::Unseen {
+            assert!(median(&rot) < 5.0, "{split:?}: rotation errors {rot:?}");
+            assert!(beyond * 5 <= rot.len(), "{split:?}: {beyond} beyond 20°");
+            assert!(refused * 5 <= n, "{split:?}: {refused}/{n} refused");
+        }
     }
 }

@@ -227,22 +227,54 @@ pub struct Rack {
     pub solid: Solid,
     pub voxels: VoxelGrid,
     pub hooks: Vec<Hook>,
-    /// Surface samples of each convex part (parallel to `solid.parts`, at most
-    /// [`RACK_SURFACE_SPACING`] apart): what an unknown mug's completed model
-    /// is tested against ([`crate::completion`]).
-    pub surface: Vec<PartSurface>,
+    /// Surface samples of the convex parts, at most [`RACK_SURFACE_SPACING`]
+    /// apart, grouped into chunks of [`SURFACE_CHUNK`]-sized cells: what an
+    /// unknown mug's completed model is tested against ([`crate::completion`]).
+    pub surface: Vec<SurfaceChunk>,
 }
 
-/// Spacing of a rack's surface samples (m): a 0.5 mm deep overlap of a
-/// ≥ 2.5 mm radius tube spans ≥ 3 mm, so it always holds samples.
+/// Edge of the cells that group a rack's surface samples (m): a test visits
+/// only the chunks near the mug.
+pub const SURFACE_CHUNK: Real = 0.008;
+
 pub const RACK_SURFACE_SPACING: Real = 0.0012;
 
-/// One convex part's surface samples and local bounding box.
+/// Rack-frame surface samples in one cell, with their bounding sphere.
 #[derive(Debug, Clone)]
-pub struct PartSurface {
+pub struct SurfaceChunk {
     pub centre: Vec3,
-    pub half: Vec3,
+    pub radius: Real,
     pub points: Vec<Vec3>,
+}
+
+/// The parts' surface samples grouped by cell (deterministic order).
+fn surface_chunks(solid: &Solid) -> Vec<SurfaceChunk> {
+    let mut cells: std::collections::BTreeMap<(i32, i32, i32), Vec<Vec3>> = Default::default();
+    for part in &solid.parts {
+        for p in part.surface_samples(RACK_SURFACE_SPACING) {
+            let c = (p / SURFACE_CHUNK).floor();
+            cells
+                .entry((c.x as i32, c.y as i32, c.z as i32))
+                .or_default()
+                .push(p);
+        }
+    }
+    cells
+        .into_values()
+        .map(|points| {
+            let (lo, hi) = points.iter().fold(
+                (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+                |(lo, hi), &p| (lo.min(p), hi.max(p)),
+            );
+            let centre = (lo + hi) * 0.5;
+            let radius = points.iter().map(|p| p.distance(centre)).fold(0.0, Real::max);
+            SurfaceChunk {
+                centre,
+                radius,
+                points,
+            }
+        })
+        .collect()
 }
 
 fn build_solid(parts: &[Vec<P3>], path: &Path) -> Result<Solid, SceneError> {
@@ -554,18 +586,7 @@ impl Rack {
                 section: h.section,
             })
             .collect();
-        let surface = solid
-            .parts
-            .iter()
-            .map(|p| {
-                let (centre, half) = p.local_box();
-                PartSurface {
-                    centre,
-                    half,
-                    points: p.surface_samples(RACK_SURFACE_SPACING),
-                }
-            })
-            .collect();
+        let surface = surface_chunks(&solid);
         Ok(Rack {
             meta,
             mesh,

@@ -141,11 +141,6 @@ impl ConvexPart {
         out
     }
 
-    /// Local AABB `(centre, half)`.
-    pub fn local_box(&self) -> (Vec3, Vec3) {
-        (self.centre, self.half)
-    }
-
     /// World AABB `(centre, half)` of this part placed at `pose`.
     fn world_box(&self, pose: &Pose) -> (Vec3, Vec3) {
         let m = crate::geometry::Mat3::from_quat(pose.rotation);

@@ -37,7 +37,7 @@ use serde_json::{Value, json};
 
 use crate::dataset::demos::{DemoParams, Variant, demos_for_pair, pair_rng};
 use crate::dataset::samples::{CloudOptions, observe};
-use crate::judge::{MeshSolid, clearance, penetration};
+use crate::judge::{MeshSolid, clear_by, penetration};
 use crate::physics::drop_test;
 use crate::plot::{Chart, Series};
 
@@ -177,7 +177,8 @@ struct Outcome {
     eps_t: f64,
     ms: f64,
     /// The collision model's flag against the judge, for the one raw sample
-    /// and the top answer: (true penetration, or minus the clearance; flagged).
+    /// and the top answer: (true penetration; or −2 mm when clear by at least
+    /// [`CONTACT_BAND`], 0 when closer; flagged).
     flag_raw: Option<(f64, bool)>,
     flag_top: Option<(f64, bool)>,
 }
@@ -493,8 +494,10 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         let d = penetration(mug_solid, g, rack_solid, &rack_pose) as f64;
         if d > 0.0 {
             d
+        } else if clear_by(mug_solid, g, rack_solid, &rack_pose, CONTACT_BAND as f32) {
+            -2.0 * CONTACT_BAND
         } else {
-            -(clearance(mug_solid, g, rack_solid, &rack_pose, (2.0 * CONTACT_BAND) as f32) as f64)
+            0.0
         }
     };
     let flag_raw = raw.candidates.get(one).map(|c| (signed(&robot(c)), c.overlap));
