@@ -24,7 +24,7 @@
 //!
 //! Flying pixels (isolated points far off the surface) would put a tube across
 //! the opening, so a point counts only with [`MIN_NEIGHBOURS`] others within
-//! [`NEIGHBOUR_RADIUS`]. `margin` grows every part of the model to cover sensor
+//! [`NEIGHBOUR_RADIUS`] (twice the cloud's spacing when it is sparser). `margin` grows every part of the model to cover sensor
 //! noise. The model's accuracy against the true meshes is measured by the
 //! confusion test in `lab/tests/completion.rs` and reported in EVAL.md.
 //!
@@ -103,18 +103,50 @@ pub struct CompletedMug {
     pub handle_points: usize,
 }
 
-/// Indices of the points with at least [`MIN_NEIGHBOURS`] others within
-/// [`NEIGHBOUR_RADIUS`] (a hash grid of that cell size).
+/// Which points have at least [`MIN_NEIGHBOURS`] others within
+/// [`NEIGHBOUR_RADIUS`] — or, when that would drop more than a tenth of a
+/// sparse cloud (1024 points over a mug's whole surface lie about 7 mm
+/// apart), within twice their median spacing at that rank.
 fn supported(points: &[Vec3]) -> Vec<bool> {
+    let keep = supported_within(points, NEIGHBOUR_RADIUS);
+    if keep.iter().filter(|k| **k).count() * 10 >= points.len() * 9 {
+        return keep;
+    }
+    let mut spacing: Vec<Real> = (0..points.len())
+        .map(|i| nth_neighbour_distance(points, i, MIN_NEIGHBOURS))
+        .collect();
+    let radius = 2.0 * quantile(&mut spacing, 0.5).unwrap_or(NEIGHBOUR_RADIUS);
+    supported_within(points, radius.max(NEIGHBOUR_RADIUS))
+}
+
+/// Distance from point `i` to its `n`-th nearest other point (brute force:
+/// only sparse clouds get here, and they are small).
+fn nth_neighbour_distance(points: &[Vec3], i: usize, n: usize) -> Real {
+    let mut d: Vec<Real> = points
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != i)
+        .map(|(_, q)| q.distance(points[i]))
+        .collect();
+    if d.len() < n {
+        return Real::INFINITY;
+    }
+    d.select_nth_unstable_by(n - 1, Real::total_cmp);
+    d[n - 1]
+}
+
+/// Which points have at least [`MIN_NEIGHBOURS`] others within `radius` (a
+/// hash grid of that cell size).
+fn supported_within(points: &[Vec3], radius: Real) -> Vec<bool> {
     let key = |p: Vec3| {
-        let c = (p / NEIGHBOUR_RADIUS).floor();
+        let c = (p / radius).floor();
         (c.x as i64, c.y as i64, c.z as i64)
     };
     let mut grid: HashMap<(i64, i64, i64), Vec<usize>> = HashMap::new();
     for (i, p) in points.iter().enumerate() {
         grid.entry(key(*p)).or_default().push(i);
     }
-    let r2 = NEIGHBOUR_RADIUS * NEIGHBOUR_RADIUS;
+    let r2 = radius * radius;
     points
         .iter()
         .enumerate()
@@ -495,6 +527,17 @@ mod tests {
         // Far points are outside; the body's axis is inside.
         assert!(m.depth(Vec3::new(0.3, 0.0, 0.05)) < 0.0);
         assert!(m.depth(Vec3::new(0.0, 0.0, 0.05)) > 0.01);
+    }
+
+    #[test]
+    fn a_sparse_cloud_of_the_whole_surface_keeps_its_points() {
+        // 1024 points over a whole mug lie about 7 mm apart: not flying pixels.
+        let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 1).unwrap();
+        let cloud = mug.sample_cloud(1024, &mut ChaCha8Rng::seed_from_u64(3));
+        let kept = supported(&cloud).iter().filter(|k| **k).count();
+        assert!(kept * 100 >= cloud.len() * 95, "{kept} of {} kept", cloud.len());
+        let m = CompletedMug::from_cloud(&cloud, 0.0).unwrap();
+        assert!(m.has_handle());
     }
 
     #[test]
