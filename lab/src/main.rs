@@ -44,7 +44,7 @@ enum Command {
         seed: u64,
         #[arg(long, default_value = "demo.png")]
         out: PathBuf,
-        /// Treat the mug as unknown: collision checks on its dilated cloud.
+        /// Treat the mug as unknown: collision checks on its completed cloud (body of revolution + mirrored handle).
         #[arg(long)]
         unknown_mug: bool,
     },
@@ -95,7 +95,7 @@ enum Command {
         /// Withhold the mug's pose; the pipeline estimates it from the cloud.
         #[arg(long)]
         estimate_pose: bool,
-        /// Collision checks on the dilated cloud instead of the mug's mesh.
+        /// Collision checks on the completed cloud instead of the mug's mesh.
         #[arg(long)]
         unknown_mug: bool,
         /// `.png` or `.obj`.

@@ -28,7 +28,7 @@ pub struct Options<'a> {
     pub steps: Option<usize>,
     pub seed: u64,
     pub out_png: &'a Path,
-    /// Treat the mug as unknown (GDC on its dilated cloud instead of its mesh).
+    /// Treat the mug as unknown (GDC on its completed cloud instead of its mesh).
     pub unknown_mug: bool,
 }
 
@@ -157,7 +157,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         "pipeline loaded in {load_ms:.0} ms; mug {} ({}), K = {}\n{}\ntop-1 success on the named hook: {ok_top1}/{asked}\nwrote {} (top-1 goal of each hook instruction)\n",
         o.mug,
         if o.unknown_mug {
-            "treated as unknown: GDC on its dilated cloud"
+            "treated as unknown: GDC on its completed cloud"
         } else {
             "known: GDC on its mesh"
         },

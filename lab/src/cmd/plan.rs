@@ -25,7 +25,7 @@ pub struct Options<'a> {
     pub seed: u64,
     /// Withhold the mug's pose: the pipeline estimates it from the cloud.
     pub estimate_pose: bool,
-    /// GDC on the dilated cloud instead of the mug's mesh.
+    /// GDC on the completed cloud instead of the mug's mesh.
     pub unknown_mug: bool,
     pub out: &'a Path,
 }
