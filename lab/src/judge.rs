@@ -131,14 +131,13 @@ pub fn penetration(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose) -> Real {
     one_way(a, pa, b, pb).max(one_way(b, pb, a, pa))
 }
 
-/// Whether two solids that do not interpenetrate are at least `gap` apart:
-/// no surface sample of `b` lies within `gap` of `a`'s shells (parry's mesh
-/// distance, only for samples inside a shell's box grown by `gap`; it stops
-/// at the first sample that is closer). False when they touch or overlap.
+/// Whether two solids are at least `gap` apart: no surface sample of `b` lies
+/// within `gap` of `a`'s shells (parry's mesh distance, only for samples
+/// inside a shell's box grown by `gap`; it stops at the first sample that is
+/// closer). Only meaningful for solids that do not interpenetrate: callers
+/// have [`penetration`] in hand already and ask this only when it is 0, so it
+/// is not computed again here.
 pub fn clear_by(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose, gap: Real) -> bool {
-    if penetration(a, pa, b, pb) > 0.0 {
-        return false;
-    }
     let to_a = pa.inverse() * *pb;
     let grow = Vec3::splat(gap);
     !b.samples.iter().any(|&p| {
