@@ -187,6 +187,14 @@ pub fn c_gdc(model: &MugModel, p: &Pose, rack: &Rack, down: Vec3, params: &GdcPa
         if w.max(end).cmplt(lo).any() || w.min(end).cmpgt(hi).any() {
             continue;
         }
+        // Most samples drop through an empty column of the rack grid: one
+        // test instead of one per height (exact, see `segment_may_hit`).
+        if !rack
+            .voxels
+            .segment_may_hit(w, down, (steps - 1) as Real * params.z_step)
+        {
+            continue;
+        }
         for (k, h) in hits.iter_mut().enumerate() {
             if rack.voxels.occupied_at(w + down * (k as Real * params.z_step)) {
                 *h += 1;
@@ -394,6 +402,41 @@ mod tests {
         // Lowering 4 mm before scoring finds the same maximum or less.
         let lowered = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, -0.01)), &hung);
         assert!(c_gdc(&model, &lowered, &rack, -Vec3::Z, &params) >= 0.0);
+    }
+
+    /// `segment_may_hit` = false must mean no height of the drop is occupied:
+    /// 10⁵ random drops around the rack, straight down and slightly tilted.
+    #[test]
+    fn the_column_test_never_skips_an_occupied_drop() {
+        use rand::RngExt;
+        let (_, rack) = fixture();
+        let g = &rack.voxels;
+        let (lo, hi) = rack.solid.bounds();
+        let params = GdcParams::default();
+        let steps = (params.z_max / params.z_step).floor() as usize + 1;
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut skipped, mut hit) = (0, 0);
+        for n in 0..100_000 {
+            let a = Vec3::new(
+                rng.random_range(lo.x - 0.01..hi.x + 0.01),
+                rng.random_range(lo.y - 0.01..hi.y + 0.01),
+                rng.random_range(lo.z - 0.01..hi.z + 0.06),
+            );
+            let down = if n % 2 == 0 {
+                -Vec3::Z
+            } else {
+                let t = 0.02;
+                Vec3::new(rng.random_range(-t..t), rng.random_range(-t..t), -1.0).normalize()
+            };
+            let any = (0..steps).any(|k| g.occupied_at(a + down * (k as Real * params.z_step)));
+            if !g.segment_may_hit(a, down, (steps - 1) as Real * params.z_step) {
+                assert!(!any, "skipped an occupied drop from {a:?} along {down:?}");
+                skipped += 1;
+            }
+            hit += any as usize;
+        }
+        // Both outcomes occur, so the test exercises the skip and the full loop.
+        assert!(skipped > 10_000 && hit > 1_000, "skipped {skipped}, hit {hit}");
     }
 
     #[test]

@@ -135,3 +135,97 @@ fn bad_weights_and_clouds_are_clear_errors() {
     // 100 real points are resampled with replacement to the model's size, not rejected.
     assert!(s.prepare(&cloud[6..106], "rack_height", emb, 2, 0).is_ok());
 }
+
+/// The folded inference step (`model::infer`) against burn's step of the same
+/// shipped weights, on a real request's tokens, at every kind of timestep.
+#[test]
+fn the_folded_step_matches_the_burn_network_on_the_shipped_weights() {
+    use burn::prelude::Tensor;
+    use lhgd_engine::model::infer::Scratch;
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let s = sampler(&lib);
+    let mug = lib.mug("mug_unseen_003").unwrap();
+    let cloud = mug.sample_cloud(900, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+    let req = s
+        .prepare(&cloud, "rack_tilt", table.get("lower").unwrap(), 7, 1)
+        .unwrap();
+    let device = s.device().clone();
+    let d = s.config.net.d_model;
+    let rows = 7;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let poses: Vec<f32> = (0..rows)
+        .flat_map(|_| {
+            let p = s.scheduler.sample_prior(&mut rng).unwrap();
+            lhgd_engine::model::state_features(&p)
+        })
+        .collect();
+    let ctx = Tensor::<1>::from_floats(req.context.as_slice(), &device)
+        .reshape([1, 3, d])
+        .expand([rows as i64, 3, d as i64]);
+    let pose_t = Tensor::<1>::from_floats(poses.as_slice(), &device).reshape([rows, 9]);
+    let contexts = vec![req.tokens(); rows];
+    let mut worst = 0f32;
+    for t in [0.0f32, 0.02, 0.5, 0.98] {
+        let want: Vec<f32> = s
+            .model
+            .step(ctx.clone(), pose_t.clone(), Tensor::<1>::full([rows], t, &device))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let mut got = vec![0f32; rows * 6];
+        s.fast.step(
+            &contexts,
+            &poses,
+            &s.fast.time_table(t),
+            &mut got,
+            &mut Scratch::default(),
+        );
+        for (a, b) in got.iter().zip(&want) {
+            worst = worst.max((a - b).abs() / b.abs().max(1.0));
+        }
+    }
+    assert!(
+        worst <= 1e-5,
+        "folded step differs from burn by {worst:e} (relative)"
+    );
+}
+
+/// The same request sampled in a 1-thread and a 2-thread pool, and with its
+/// candidates split differently by batch mates: the same bits.
+#[test]
+fn poses_do_not_depend_on_the_thread_count() {
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let s = sampler(&lib);
+    let mug = lib.mug("mug_unseen_001").unwrap();
+    let cloud = mug.sample_cloud(800, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
+    let a = s
+        .prepare(&cloud, "rack_length", table.get("longer").unwrap(), 13, 21)
+        .unwrap();
+    let mate = s
+        .prepare(&cloud, "rack_height", table.get("higher").unwrap(), 5, 22)
+        .unwrap();
+    let bits = |poses: &[Pose]| -> Vec<[u32; 7]> {
+        poses
+            .iter()
+            .map(|p| lhgd_engine::geometry::pose_to_array(p).map(f32::to_bits))
+            .collect()
+    };
+    let run = |threads: usize, reqs: &[lhgd_engine::model::Prepared], which: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| bits(s.sample(reqs).unwrap()[which].as_ref().unwrap()))
+    };
+    let one = run(1, std::slice::from_ref(&a), 0);
+    assert_eq!(one.len(), 13);
+    assert_eq!(one, run(2, std::slice::from_ref(&a), 0), "1 vs 2 threads");
+    assert_eq!(
+        one,
+        run(3, &[mate.clone(), a.clone()], 1),
+        "3 threads, behind a batch mate"
+    );
+    assert_eq!(one, run(2, &[mate, a], 1), "2 threads, behind a batch mate");
+}

@@ -1,6 +1,9 @@
 //! The LHGD network and its weights (DESIGN §5).
 //!
 //! - [`net`]: the burn modules (PointNets, encoders, Agent Attention, head).
+//! - [`infer`]: the same network's diffusion step folded for inference
+//!   (constants hoisted, linear maps re-associated), on [`kernel`]'s dense layers.
+//! - [`kernel`]: row-independent dense layers with the SIMD path picked at run time.
 //! - [`sampler`]: batched reverse diffusion over many requests, with the
 //!   per-request tokens computed once and rack tokens cached at load.
 //!
@@ -8,6 +11,8 @@
 //! schedule, translation normalisation, encoder) and `model.bpk` (burnpack record).
 //! The backend is the burn `Device` passed in; the default is burn-flex on CPU.
 
+pub mod infer;
+pub mod kernel;
 pub mod net;
 pub mod sampler;
 

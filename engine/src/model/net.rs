@@ -72,8 +72,8 @@ impl PointNet {
 /// Two-layer MLP with a ReLU between.
 #[derive(Module, Debug)]
 pub struct Mlp {
-    a: Linear,
-    b: Linear,
+    pub(crate) a: Linear,
+    pub(crate) b: Linear,
 }
 
 impl Mlp {
@@ -93,17 +93,17 @@ impl Mlp {
 /// then every token reads the pooled agents. Cost is linear in the tokens.
 #[derive(Module, Debug)]
 pub struct AgentAttention {
-    agents: burn::module::Param<Tensor<2>>,
-    q_agent: Linear,
-    k_token: Linear,
-    v_token: Linear,
-    q_token: Linear,
-    k_agent: Linear,
-    v_agent: Linear,
-    out: Linear,
-    norm1: LayerNorm,
-    norm2: LayerNorm,
-    mlp: Mlp,
+    pub(crate) agents: burn::module::Param<Tensor<2>>,
+    pub(crate) q_agent: Linear,
+    pub(crate) k_token: Linear,
+    pub(crate) v_token: Linear,
+    pub(crate) q_token: Linear,
+    pub(crate) k_agent: Linear,
+    pub(crate) v_agent: Linear,
+    pub(crate) out: Linear,
+    pub(crate) norm1: LayerNorm,
+    pub(crate) norm2: LayerNorm,
+    pub(crate) mlp: Mlp,
 }
 
 impl AgentAttention {
@@ -153,22 +153,18 @@ impl AgentAttention {
 /// The denoiser: encoders, attention, head.
 #[derive(Module, Debug)]
 pub struct Denoiser {
-    mug: PointNet,
-    rack: PointNet,
-    mug_proj: Linear,
-    rack_proj: Linear,
-    language: Linear,
-    pose: Mlp,
-    time: Mlp,
-    attention: AgentAttention,
-    head: Mlp,
-    time_features: usize,
-    d_model: usize,
+    pub(crate) mug: PointNet,
+    pub(crate) rack: PointNet,
+    pub(crate) mug_proj: Linear,
+    pub(crate) rack_proj: Linear,
+    pub(crate) language: Linear,
+    pub(crate) pose: Mlp,
+    pub(crate) time: Mlp,
+    pub(crate) attention: AgentAttention,
+    pub(crate) head: Mlp,
+    pub(crate) time_features: usize,
+    pub(crate) d_model: usize,
 }
-
-/// The per-request tokens, computed once: `[R, 3, d]` (mug, rack, language).
-#[derive(Debug, Clone)]
-pub struct ContextTokens(pub Tensor<3>);
 
 impl DenoiserConfig {
     pub fn init(&self, device: &Device) -> Denoiser {
@@ -190,29 +186,37 @@ impl DenoiserConfig {
     }
 }
 
+/// Frequencies of the sinusoidal timestep features.
+fn time_frequencies(features: usize) -> Vec<f32> {
+    let half = features / 2;
+    (0..half)
+        .map(|i| (-(10_000f32.ln()) * i as f32 / half as f32).exp())
+        .collect()
+}
+
 /// Sinusoidal features of (normalised) timesteps: `[B]` → `[B, F]`.
 pub fn timestep_features(t: Tensor<1>, features: usize) -> Tensor<2> {
     let device = t.device();
-    let half = features / 2;
-    let freqs: Vec<f32> = (0..half)
-        .map(|i| (-(10_000f32.ln()) * i as f32 / half as f32).exp())
-        .collect();
+    let freqs = time_frequencies(features);
     let freqs = Tensor::<1>::from_floats(freqs.as_slice(), &device).unsqueeze_dim::<2>(0);
     // Timesteps scaled to [0, 1000] as in DDPM, whatever T.
     let arg = t.unsqueeze_dim::<2>(1) * 1000.0 * freqs;
     Tensor::cat(vec![arg.clone().sin(), arg.cos()], 1)
 }
 
-impl Denoiser {
-    /// Mug clouds `[R, N, 3]` (mug frame), rack clouds `[R, M, 3]` (rack frame),
-    /// instruction embeddings `[R, L]` → per-request tokens `[R, 3, d]`.
-    pub fn context(&self, mug: Tensor<3>, rack: Tensor<3>, language: Tensor<2>) -> ContextTokens {
-        let m = self.mug_proj.forward(self.mug.forward(mug));
-        let r = self.rack_proj.forward(self.rack.forward(rack));
-        let l = self.language.forward(language);
-        ContextTokens(Tensor::stack(vec![m, r, l], 1))
-    }
+/// [`timestep_features`] of one timestep, on plain floats (the inference path).
+pub fn timestep_features_f32(t: f32, features: usize) -> Vec<f32> {
+    let arg: Vec<f32> = time_frequencies(features)
+        .iter()
+        .map(|f| t * 1000.0 * f)
+        .collect();
+    arg.iter()
+        .map(|a| a.sin())
+        .chain(arg.iter().map(|a| a.cos()))
+        .collect()
+}
 
+impl Denoiser {
     /// Rack clouds alone → rack token `[R, d]` (cached per rack at load time).
     pub fn rack_token(&self, rack: Tensor<3>) -> Tensor<2> {
         self.rack_proj.forward(self.rack.forward(rack))

@@ -1,15 +1,23 @@
 //! Batched reverse diffusion that exploits the network's structure (DESIGN §5):
 //! rack tokens are computed once per rack at load, mug and instruction tokens
-//! once per request, and each step runs the pose/time encoders, attention and
-//! head once over *all* candidates of *all* requests.
+//! (and everything the attention needs of them) once per request, and the
+//! step loop runs the folded network of [`super::infer`] over all candidates of
+//! all requests, split into one chain per rayon thread.
+//!
+//! Every candidate has its own RNG stream (the request's seed, stream = the
+//! candidate's index) and every operation of a step is row-wise, so a
+//! candidate's pose depends neither on its batch mates nor on how the rows are
+//! split across threads — bit for bit (`tests/tests/isolation.rs`, `tests/tests/model.rs`).
 
 use std::collections::HashMap;
 
 use burn::prelude::*;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::geometry::{Pose, Vec3, pose, so3_exp};
+use crate::model::infer::{InferenceNet, Scratch, TokenTable};
 use crate::model::{Denoiser, ModelError, ModelKind, TrainedConfig, cloud_tensor, resample, state_features};
 use crate::scene::Rack;
 use crate::schedule::{HybridScheduler, Noise};
@@ -17,20 +25,33 @@ use crate::schedule::{HybridScheduler, Noise};
 /// One request, ready to sample: its three context tokens and candidate count.
 #[derive(Debug, Clone)]
 pub struct Prepared {
-    /// `[3, d]`: mug, rack, language tokens.
-    pub context: Tensor<2>,
+    /// `[3 × d]`, row-major: mug, rack, language tokens.
+    pub context: Vec<f32>,
+    /// What the attention needs of those tokens, computed once.
+    tokens: TokenTable,
     pub candidates: usize,
-    /// Seed of this request's sampling stream.
+    /// Seed of this request's sampling streams (one stream per candidate).
     pub seed: u64,
+}
+
+impl Prepared {
+    /// The folded form of [`Prepared::context`] that the step reads.
+    pub fn tokens(&self) -> &TokenTable {
+        &self.tokens
+    }
 }
 
 /// A loaded model with its scheduler and cached rack tokens.
 pub struct Sampler {
     pub config: TrainedConfig,
+    /// The trained burn network: the encoders run on it; its step is the
+    /// reference the folded network is tested against.
     pub model: Denoiser,
+    /// The folded step the reverse diffusion runs.
+    pub fast: InferenceNet,
     pub scheduler: HybridScheduler,
     device: Device,
-    rack_tokens: HashMap<String, Tensor<2>>,
+    rack_tokens: HashMap<String, Vec<f32>>,
 }
 
 /// Fewest real points a mug cloud must have.
@@ -45,9 +66,11 @@ impl Sampler {
         device: &Device,
     ) -> Result<Sampler, ModelError> {
         let scheduler = HybridScheduler::new(config.scheduler.clone())?;
+        let fast = InferenceNet::new(&model);
         let mut s = Sampler {
             config,
             model,
+            fast,
             scheduler,
             device: device.clone(),
             rack_tokens: HashMap::new(),
@@ -68,6 +91,7 @@ impl Sampler {
     pub fn add_rack(&mut self, rack: &Rack) {
         let cloud = Self::rack_cloud(&self.config, rack);
         let token = self.model.rack_token(cloud_tensor(&[cloud], &self.device));
+        let token = token.into_data().try_to_vec::<f32>().expect("f32 rack token");
         self.rack_tokens.insert(rack.meta.id.clone(), token);
     }
 
@@ -101,23 +125,30 @@ impl Sampler {
         let (m, l) = self
             .model
             .mug_and_language_tokens(cloud_tensor(&[cloud], &self.device), lang);
-        let context = Tensor::cat(vec![m, rack_token.clone(), l], 0);
-        // Checked here so that a request whose cloud overflows the encoder
-        // never enters the shared diffusion batch.
+        let context = Tensor::cat(vec![m, l], 0);
         let values: Vec<f32> =
             context
-                .clone()
                 .into_data()
                 .try_to_vec::<f32>()
                 .map_err(|_| ModelError::NonFiniteOutput {
                     stage: "context tokens",
                 })?;
-        if values.iter().any(|v| !v.is_finite()) {
+        let d = self.fast.d_model();
+        let context: Vec<f32> = values[..d]
+            .iter()
+            .chain(rack_token)
+            .chain(&values[d..])
+            .copied()
+            .collect();
+        // Checked here so that a request whose cloud overflows the encoder
+        // never enters the shared diffusion batch.
+        if context.iter().any(|v| !v.is_finite()) {
             return Err(ModelError::NonFiniteOutput {
                 stage: "context tokens",
             });
         }
         Ok(Prepared {
+            tokens: self.fast.token_table(&context),
             context,
             candidates,
             seed,
@@ -132,118 +163,125 @@ impl Sampler {
     /// operation of a step is row-wise and every request has its own RNG
     /// stream. The outer `Err` is a failure of the batch itself (a bug).
     pub fn sample(&self, requests: &[Prepared]) -> Result<Vec<Result<Vec<Pose>, ModelError>>, ModelError> {
-        let total: usize = requests.iter().map(|r| r.candidates).sum();
-        if total == 0 {
-            return Ok(requests.iter().map(|_| Ok(Vec::new())).collect());
-        }
-        let d = self.config.net.d_model;
-        // [B, 3, d]: each candidate carries its request's tokens.
-        let context = Tensor::cat(
-            requests
-                .iter()
-                .filter(|r| r.candidates > 0)
-                .map(|r| {
-                    r.context
-                        .clone()
-                        .unsqueeze_dim::<3>(0)
-                        .expand([r.candidates as i64, 3, d as i64])
-                })
-                .collect(),
-            0,
-        );
-        // One RNG stream per request, so a request's poses do not depend on its batch mates.
-        let mut rngs: Vec<ChaCha8Rng> = requests
-            .iter()
-            .map(|r| ChaCha8Rng::seed_from_u64(r.seed))
-            .collect();
-        let owner: Vec<usize> = requests
+        // (request, candidate) of every row.
+        let rows: Vec<(usize, usize)> = requests
             .iter()
             .enumerate()
-            .flat_map(|(i, r)| std::iter::repeat_n(i, r.candidates))
+            .flat_map(|(i, r)| (0..r.candidates).map(move |c| (i, c)))
             .collect();
-        let mut failed: Vec<Option<ModelError>> = requests.iter().map(|_| None).collect();
-        let poses = match self.config.kind {
-            ModelKind::Diffusion => self.reverse(context, &owner, &mut rngs, &mut failed)?,
-            ModelKind::Regression => self.regress(context, total),
-        };
-        let mut out: Vec<Vec<Pose>> = requests
-            .iter()
-            .map(|r| Vec::with_capacity(r.candidates))
-            .collect();
-        for (p, &i) in poses.into_iter().zip(&owner) {
-            let p = pose(p.rotation, self.config.denormalise(p.translation));
-            if failed[i].is_none() && !(p.translation.is_finite() && p.rotation.is_finite()) {
-                failed[i] = Some(ModelError::NonFiniteOutput { stage: "goal pose" });
-            }
-            out[i].push(p);
+        if rows.is_empty() {
+            return Ok(requests.iter().map(|_| Ok(Vec::new())).collect());
         }
-        Ok(out
-            .into_iter()
-            .zip(failed)
-            .map(|(poses, f)| match f {
-                None => Ok(poses),
-                Some(e) => Err(e),
+        // One chain of rows per thread, joined once per batch (not per step);
+        // whole tiles of the dense kernel where possible.
+        let chains = rayon::current_num_threads().max(1);
+        let chunk = rows.len().div_ceil(chains).next_multiple_of(4);
+        let results: Vec<Vec<Result<Pose, ModelError>>> = rows
+            .par_chunks(chunk)
+            .map(|chain| match self.config.kind {
+                ModelKind::Diffusion => self.reverse(requests, chain),
+                ModelKind::Regression => self.regress(requests, chain),
             })
-            .collect())
+            .collect::<Result<_, _>>()?;
+        let mut out: Vec<Result<Vec<Pose>, ModelError>> = requests
+            .iter()
+            .map(|r| Ok(Vec::with_capacity(r.candidates)))
+            .collect();
+        for (&(i, _), res) in rows.iter().zip(results.into_iter().flatten()) {
+            let res = res
+                .map(|p| pose(p.rotation, self.config.denormalise(p.translation)))
+                .and_then(|p| {
+                    if p.translation.is_finite() && p.rotation.is_finite() {
+                        Ok(p)
+                    } else {
+                        Err(ModelError::NonFiniteOutput { stage: "goal pose" })
+                    }
+                });
+            // The first failing candidate (in candidate order) fails its request.
+            match (&mut out[i], res) {
+                (Ok(poses), Ok(p)) => poses.push(p),
+                (slot @ Ok(_), Err(e)) => *slot = Err(e),
+                (Err(_), _) => {}
+            }
+        }
+        Ok(out)
     }
 
-    fn features(&self, poses: &[Pose]) -> Tensor<2> {
-        let flat: Vec<f32> = poses.iter().flat_map(state_features).collect();
-        Tensor::<1>::from_floats(flat.as_slice(), &self.device).reshape([poses.len(), 9])
+    /// The candidate's own RNG stream.
+    fn rng(requests: &[Prepared], (i, c): (usize, usize)) -> ChaCha8Rng {
+        let mut rng = ChaCha8Rng::seed_from_u64(requests[i].seed);
+        rng.set_stream(c as u64);
+        rng
     }
 
-    fn outputs(t: Tensor<2>) -> Vec<Noise> {
-        let v: Vec<f32> = t.into_data().try_to_vec::<f32>().expect("f32 output");
+    fn outputs(v: &[f32]) -> Vec<Noise> {
         v.chunks_exact(6)
             .map(|c| [Vec3::new(c[0], c[1], c[2]), Vec3::new(c[3], c[4], c[5])])
             .collect()
     }
 
-    /// The reverse diffusion. A row whose step fails (non-finite network
-    /// output) marks its request in `failed`; that request's rows then stay
-    /// frozen at their last finite state and draw no more random numbers.
+    /// The reverse diffusion of one chain of rows. A row whose step fails
+    /// (non-finite network output) stays frozen at its last finite state and
+    /// draws no more random numbers; its error fails its request.
     fn reverse(
         &self,
-        context: Tensor<3>,
-        owner: &[usize],
-        rngs: &mut [ChaCha8Rng],
-        failed: &mut [Option<ModelError>],
-    ) -> Result<Vec<Pose>, ModelError> {
-        let mut x: Vec<Pose> = owner
-            .iter()
-            .map(|&i| self.scheduler.sample_prior(&mut rngs[i]))
+        requests: &[Prepared],
+        chain: &[(usize, usize)],
+    ) -> Result<Vec<Result<Pose, ModelError>>, ModelError> {
+        let mut rngs: Vec<ChaCha8Rng> = chain.iter().map(|&row| Self::rng(requests, row)).collect();
+        let mut x: Vec<Pose> = rngs
+            .iter_mut()
+            .map(|rng| self.scheduler.sample_prior(rng))
             .collect::<Result<_, _>>()?;
+        let mut failed: Vec<Option<ModelError>> = chain.iter().map(|_| None).collect();
+        let contexts: Vec<&TokenTable> = chain.iter().map(|&(i, _)| &requests[i].tokens).collect();
+        let (mut features, mut out, mut scratch) =
+            (Vec::new(), vec![0f32; chain.len() * 6], Scratch::default());
         let t_max = self.scheduler.schedule().len() as f32;
         for (step, &t) in self.scheduler.timesteps().iter().enumerate() {
-            let tt = Tensor::<1>::full([x.len()], t as f32 / t_max, &self.device);
-            let out = Self::outputs(self.model.step(context.clone(), self.features(&x), tt));
-            for (k, (o, xi)) in out.iter().zip(x.iter_mut()).enumerate() {
-                let i = owner[k];
-                if failed[i].is_some() {
+            let time = self.fast.time_table(t as f32 / t_max);
+            features.clear();
+            features.extend(x.iter().flat_map(state_features));
+            self.fast
+                .step(&contexts, &features, &time, &mut out, &mut scratch);
+            for (k, o) in Self::outputs(&out).iter().enumerate() {
+                if failed[k].is_some() {
                     continue;
                 }
-                match self.scheduler.step(o, step, xi, &mut rngs[i]) {
-                    Ok(next) => *xi = next,
-                    Err(e) => failed[i] = Some(e.into()),
+                match self.scheduler.step(o, step, &x[k], &mut rngs[k]) {
+                    Ok(next) => x[k] = next,
+                    Err(e) => failed[k] = Some(e.into()),
                 }
             }
         }
-        Ok(x)
+        Ok(x.into_iter()
+            .zip(failed)
+            .map(|(p, f)| match f {
+                None => Ok(p),
+                Some(e) => Err(e),
+            })
+            .collect())
     }
 
-    fn regress(&self, context: Tensor<3>, n: usize) -> Vec<Pose> {
-        let zeros = Tensor::<2>::zeros([n, 9], &self.device);
-        let tt = Tensor::<1>::zeros([n], &self.device);
-        Self::outputs(self.model.step(context, zeros, tt))
+    /// The regression baseline: one evaluation at pose 0, t = 0.
+    fn regress(
+        &self,
+        requests: &[Prepared],
+        chain: &[(usize, usize)],
+    ) -> Result<Vec<Result<Pose, ModelError>>, ModelError> {
+        let contexts: Vec<&TokenTable> = chain.iter().map(|&(i, _)| &requests[i].tokens).collect();
+        let mut out = vec![0f32; chain.len() * 6];
+        let zeros = vec![0f32; chain.len() * 9];
+        self.fast.step(
+            &contexts,
+            &zeros,
+            &self.fast.time_table(0.0),
+            &mut out,
+            &mut Scratch::default(),
+        );
+        Ok(Self::outputs(&out)
             .into_iter()
-            .map(|o| pose(so3_exp(o[1]), o[0]))
-            .collect()
+            .map(|o| Ok(pose(so3_exp(o[1]), o[0])))
+            .collect())
     }
-}
-
-/// A seed stream for request `i` of a batch, from a base seed.
-pub fn request_seed(base: u64, i: usize) -> u64 {
-    let mut r = ChaCha8Rng::seed_from_u64(base);
-    r.set_stream(i as u64);
-    r.next_u64()
 }

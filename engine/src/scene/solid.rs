@@ -295,6 +295,8 @@ pub struct VoxelGrid {
     pub dims: [usize; 3],
     bits: Vec<u64>,
     occupied: usize,
+    /// Per (i, j) column: the lowest and highest occupied k (`lo > hi` when empty).
+    columns: Vec<(u32, u32)>,
 }
 
 impl VoxelGrid {
@@ -310,6 +312,7 @@ impl VoxelGrid {
             dims,
             bits: vec![0; n.div_ceil(64)],
             occupied: 0,
+            columns: Vec::new(),
         };
         // Per part, only the cells inside its AABB are tested.
         for part in &solid.parts {
@@ -335,7 +338,58 @@ impl VoxelGrid {
                 }
             }
         }
+        grid.columns = (0..dims[0] * dims[1])
+            .map(|c| {
+                let (i, j) = (c % dims[0], c / dims[0]);
+                let occupied = (0..dims[2]).filter(|&k| grid.is_set([i, j, k]));
+                let lo = occupied.clone().next().map_or(u32::MAX, |k| k as u32);
+                let hi = occupied.last().map_or(0, |k| k as u32);
+                (lo, hi)
+            })
+            .collect();
         grid
+    }
+
+    fn is_set(&self, ijk: [usize; 3]) -> bool {
+        let idx = self.index(ijk);
+        self.bits[idx / 64] >> (idx % 64) & 1 == 1
+    }
+
+    /// Fractional cell coordinates of `p`, exactly as [`VoxelGrid::occupied_at`] computes them.
+    fn cell_coords(&self, p: Vec3) -> Vec3 {
+        (p - self.origin) / self.cell + Vec3::splat(0.5)
+    }
+
+    /// Could any point `a + dir·s` with `s` between the two ends be occupied?
+    /// `false` is exact: [`VoxelGrid::occupied_at`] returns `false` for every
+    /// point computed as `a + dir·s` with `s` in `[0, s_end]`. It holds
+    /// because each coordinate of that float expression is monotone in `s`, so
+    /// when both ends fall in one (i, j) column every point between does, and
+    /// its k lies between the ends' k — then the column's occupied k-range decides.
+    /// `true` means "test the points one by one".
+    pub fn segment_may_hit(&self, a: Vec3, dir: Vec3, s_end: Real) -> bool {
+        let (f0, f1) = (self.cell_coords(a), self.cell_coords(a + dir * s_end));
+        if !(f0.is_finite() && f1.is_finite()) {
+            return true;
+        }
+        let (x0, x1, y0, y1) = (f0.x, f1.x, f0.y, f1.y);
+        if x0.max(x1) < 0.0 || y0.max(y1) < 0.0 || f0.z.max(f1.z) < 0.0 {
+            return false;
+        }
+        if x0.min(x1) < 0.0 || y0.min(y1) < 0.0 {
+            return true;
+        }
+        let (i, j) = (x0 as usize, y0 as usize);
+        if i != x1 as usize || j != y1 as usize {
+            return true;
+        }
+        if i >= self.dims[0] || j >= self.dims[1] {
+            return false;
+        }
+        let (lo, hi) = self.columns[j * self.dims[0] + i];
+        let k_lo = f0.z.min(f1.z).max(0.0) as u32;
+        let k_hi = f0.z.max(f1.z) as u32;
+        lo <= k_hi && hi >= k_lo
     }
 
     fn index(&self, [i, j, k]: [usize; 3]) -> usize {
@@ -359,7 +413,7 @@ impl VoxelGrid {
 
     /// Is the cell containing the local point `p` occupied? (false outside the grid)
     pub fn occupied_at(&self, p: Vec3) -> bool {
-        let f = (p - self.origin) / self.cell + Vec3::splat(0.5);
+        let f = self.cell_coords(p);
         if f.min_element() < 0.0 {
             return false;
         }
