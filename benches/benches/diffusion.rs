@@ -2,6 +2,10 @@
 //! hybrid scheduler for 1 / 32 / 1024 poses (network excluded: the model output
 //! is a fixed tensor, so this is exactly the scheduler's own cost per step).
 
+// The daemon's allocator: burn allocates per op, and timings must match the daemon's.
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use lhgd_engine::geometry::Vec3;
 use lhgd_engine::igso3::Igso3;

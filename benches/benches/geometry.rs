@@ -1,5 +1,9 @@
 //! SO(3) maps of `engine::geometry`: the per-candidate maths of every diffusion step.
 
+// The daemon's allocator: burn allocates per op, and timings must match the daemon's.
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use lhgd_engine::geometry::{Vec3, geodesic_deg, lambda, random_rotation, so3_exp, so3_log};
 use rand::SeedableRng;

@@ -1,7 +1,13 @@
-//! The denoiser on CPU: one step at batch 1 / 32 / 256, the per-request
-//! encoders, and full sampling of 32 candidates × 50 steps — on burn-flex (the
-//! default) and burn-ndarray, so the faster backend is a measured choice.
+//! The denoiser on CPU: one step at batch 1 / 32 / 256 on burn-flex and
+//! burn-ndarray (the training and reference path) and folded (`model::infer`,
+//! the inference path) on every kernel path this CPU has; the per-request
+//! encoders; 50 burn steps of 32 candidates (what sampling cost before the
+//! folding) against full sampling of 32 candidates × 50 steps.
 //! Weights are random: cost does not depend on their values.
+
+// The daemon's allocator: burn allocates per op, and timings must match the daemon's.
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
 
 use burn::prelude::*;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -53,6 +59,22 @@ fn bench(c: &mut Criterion) {
             });
         }
         g.finish();
+        if name == "flex" {
+            folded(c, &net, d);
+            let ctx = Tensor::<3>::random([32, 3, d], burn::tensor::Distribution::Default, &device);
+            let pose = Tensor::<2>::random([32, 9], burn::tensor::Distribution::Default, &device);
+            let mut g = c.benchmark_group("burn reference");
+            g.sample_size(10);
+            g.bench_function("K=32, 50 steps", |b| {
+                b.iter(|| {
+                    for k in 0..50 {
+                        let t = Tensor::<1>::full([32], k as f32 / 50.0, &device);
+                        black_box(net.step(ctx.clone(), pose.clone(), t).into_data());
+                    }
+                })
+            });
+            g.finish();
+        }
         let sampler = Sampler::new(cfg, net, &racks, &device).unwrap();
         c.bench_function(&format!("prepare request: mug + language tokens ({name})"), |b| {
             b.iter(|| {
@@ -61,12 +83,36 @@ fn bench(c: &mut Criterion) {
                     .unwrap()
             })
         });
-        let req = sampler.prepare(&cloud, "rack_height", &lang, 32, 1).unwrap();
-        let mut g = c.benchmark_group(format!("full sampling ({name})"));
-        g.sample_size(10);
-        g.bench_function("K=32, 50 steps", |b| {
-            b.iter(|| sampler.sample(black_box(std::slice::from_ref(&req))).unwrap())
-        });
+        if name == "flex" {
+            let req = sampler.prepare(&cloud, "rack_height", &lang, 32, 1).unwrap();
+            let mut g = c.benchmark_group("full sampling (folded)");
+            g.sample_size(10);
+            g.bench_function("K=32, 50 steps", |b| {
+                b.iter(|| sampler.sample(black_box(std::slice::from_ref(&req))).unwrap())
+            });
+            g.finish();
+        }
+    }
+}
+
+/// One folded step per kernel path, on one thread.
+fn folded(c: &mut Criterion, net: &lhgd_engine::model::Denoiser, d: usize) {
+    use lhgd_engine::model::infer::{InferenceNet, Scratch};
+    use lhgd_engine::model::kernel::Isa;
+    for isa in Isa::available() {
+        let fast = InferenceNet::with_isa(net, isa);
+        let table = fast.token_table(&vec![0.3f32; 3 * d]);
+        let time = fast.time_table(0.5);
+        let mut g = c.benchmark_group(format!("folded step ({})", isa.name()));
+        for b in [1usize, 32, 256] {
+            let contexts = vec![&table; b];
+            let pose = vec![0.2f32; 9 * b];
+            let mut out = vec![0f32; 6 * b];
+            let mut scratch = Scratch::default();
+            g.bench_with_input(BenchmarkId::from_parameter(b), &b, |bch, _| {
+                bch.iter(|| fast.step(&contexts, black_box(&pose), &time, &mut out, &mut scratch))
+            });
+        }
         g.finish();
     }
 }

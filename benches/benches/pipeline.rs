@@ -1,6 +1,10 @@
 //! The in-process pipeline (the latency floor of the daemon) with the shipped
 //! weights: one query of K = 32 end to end, its stages, and GDC per candidate.
 
+// The daemon's allocator: burn allocates per op, and timings must match the daemon's.
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+
 use burn::prelude::Device;
 use criterion::{Criterion, criterion_group, criterion_main};
 use lhgd_engine::gdc::{GdcParams, MugModel, correct_and_rank};

@@ -1,6 +1,10 @@
 //! Scene queries: the success test and the exact overlap that GDC runs per
 //! candidate, and the load-time work per asset (voxelisation, sampling).
 
+// The daemon's allocator: burn allocates per op, and timings must match the daemon's.
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use lhgd_benches::assets;
 use lhgd_engine::geometry::{Pose, Rot, Vec3, compose, pose};

@@ -223,7 +223,8 @@ pub enum GdcError {
 }
 
 /// Correct one candidate (rack frame). `deadline` is checked before every
-/// iteration, so a request past it stops costing CPU.
+/// iteration (every chunk of proposals with one proposal per iteration), so a
+/// request past it stops costing CPU.
 pub fn correct(
     model: &MugModel,
     predicted: &Pose,
@@ -236,29 +237,67 @@ pub fn correct(
     if !model.overlaps(predicted, rack, params.tolerance) {
         return Ok((*predicted, false, 0));
     }
+    if params.proposals <= 1 {
+        return correct_single(model, predicted, rack, params, renoise, rng, deadline);
+    }
     let mut current = *predicted;
     for it in 1..=params.max_iters {
         if deadline.is_some_and(|d| Instant::now() >= d) {
             return Err(GdcError::DeadlineExceeded);
         }
-        if params.proposals <= 1 {
-            current = renoise.renoise_pose(predicted, params.t_c, rng)?;
-        } else {
-            let mut best: Option<(Real, Pose)> = None;
-            for _ in 0..params.proposals {
-                let q = renoise.renoise_pose(predicted, params.t_c, rng)?;
-                let d = model.penetration(&q, rack);
-                if best.is_none_or(|(bd, _)| d < bd) {
-                    best = Some((d, q));
-                }
+        let mut best: Option<(Real, Pose)> = None;
+        for _ in 0..params.proposals {
+            let q = renoise.renoise_pose(predicted, params.t_c, rng)?;
+            let d = model.penetration(&q, rack);
+            if best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, q));
             }
-            current = best.expect("at least one proposal").1;
         }
+        current = best.expect("at least one proposal").1;
         if !model.overlaps(&current, rack, params.tolerance) {
             return Ok((current, false, it));
         }
     }
     Ok((current, true, params.max_iters))
+}
+
+/// Proposals tested side by side when one proposal per iteration is drawn.
+const PROPOSAL_CHUNK: usize = 8;
+
+/// [`correct`] with one proposal per iteration (the paper's GDC). Every
+/// iteration re-noises the prediction, never the previous proposal, so the
+/// proposals are drawn up front in the sequential order and tested in
+/// parallel chunks: the first free one (in iteration order) wins, exactly
+/// the pose and iteration count the one-by-one loop finds. A candidate that
+/// never frees itself — the latency tail — then costs a chunk's wall time per
+/// `PROPOSAL_CHUNK` iterations instead of one iteration's.
+fn correct_single(
+    model: &MugModel,
+    predicted: &Pose,
+    rack: &Rack,
+    params: &GdcParams,
+    renoise: &TranslationRenoise,
+    rng: &mut ChaCha8Rng,
+    deadline: Option<Instant>,
+) -> Result<(Pose, bool, usize), GdcError> {
+    let proposals: Vec<Result<Pose, ScheduleError>> = (0..params.max_iters)
+        .map(|_| renoise.renoise_pose(predicted, params.t_c, rng))
+        .collect();
+    for (c, chunk) in proposals.chunks(PROPOSAL_CHUNK).enumerate() {
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Err(GdcError::DeadlineExceeded);
+        }
+        let first = chunk.par_iter().position_first(|q| match q {
+            Ok(q) => !model.overlaps(q, rack, params.tolerance),
+            Err(_) => true,
+        });
+        if let Some(i) = first {
+            let q = chunk[i].clone()?;
+            return Ok((q, false, c * PROPOSAL_CHUNK + i + 1));
+        }
+    }
+    let last = proposals.last().cloned().transpose()?.unwrap_or(*predicted);
+    Ok((last, true, params.max_iters))
 }
 
 /// Correct, score and rank the candidates of one request, in parallel.
@@ -539,5 +578,69 @@ mod tests {
         let out = correct_and_rank(&shell, &[sunk], &rack, -Vec3::Z, &GdcParams::default(), 2, None).unwrap();
         assert!(!out[0].overlap, "{:?}", out[0]);
         assert!(c_gdc(&shell, &hung, &rack, -Vec3::Z, &GdcParams::default()) > 0.0);
+    }
+
+    /// The chunked parallel search returns what the one-by-one loop of the
+    /// paper returns: the same pose bits, the same iteration count, the same
+    /// stuck flag — on overlapping candidates of both mug models.
+    #[test]
+    fn chunked_proposals_reproduce_the_sequential_loop() {
+        use rand::RngExt;
+        let (mug, rack) = fixture();
+        let cloud = mug.sample_cloud(1500, &mut ChaCha8Rng::seed_from_u64(4));
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let params = GdcParams {
+            max_iters: 30,
+            ..GdcParams::default()
+        };
+        let renoise = TranslationRenoise::new(params.beta_start).unwrap();
+        let sequential = |model: &MugModel, p: &Pose, rng: &mut ChaCha8Rng| -> (Pose, bool, usize) {
+            let mut current = *p;
+            for it in 1..=params.max_iters {
+                current = renoise.renoise_pose(p, params.t_c, rng).unwrap();
+                if !model.overlaps(&current, &rack, params.tolerance) {
+                    return (current, false, it);
+                }
+            }
+            (current, true, params.max_iters)
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let (mut tested, mut stuck, mut late) = (0, 0, 0);
+        for model in [MugModel::known(&mug), MugModel::completed(&cloud, 0.001).unwrap()] {
+            for n in 0..60u64 {
+                let shift = Vec3::new(
+                    rng.random_range(-0.004..0.004),
+                    rng.random_range(-0.004..0.004),
+                    rng.random_range(0.0..0.012),
+                );
+                let p = compose(&pose(Rot::IDENTITY, shift), &hung);
+                if !model.overlaps(&p, &rack, params.tolerance) {
+                    continue;
+                }
+                let want = sequential(&model, &p, &mut candidate_rng(n, 0));
+                let got = correct(
+                    &model,
+                    &p,
+                    &rack,
+                    &params,
+                    &renoise,
+                    &mut candidate_rng(n, 0),
+                    None,
+                )
+                .unwrap();
+                assert_eq!(
+                    got.0.translation.to_array().map(f32::to_bits),
+                    want.0.translation.to_array().map(f32::to_bits)
+                );
+                assert_eq!((got.1, got.2), (want.1, want.2), "shift {shift:?}");
+                tested += 1;
+                stuck += want.1 as usize;
+                late += (want.2 > PROPOSAL_CHUNK) as usize;
+            }
+        }
+        assert!(
+            tested >= 40 && late >= 3,
+            "{tested} overlapping, {late} freed after the first chunk, {stuck} stuck"
+        );
     }
 }
