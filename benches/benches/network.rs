@@ -99,7 +99,7 @@ fn bench(c: &mut Criterion) {
 fn folded(c: &mut Criterion, net: &lhgd_engine::model::Denoiser, d: usize) {
     use lhgd_engine::model::infer::{InferenceNet, Scratch};
     use lhgd_engine::model::kernel::Isa;
-    for isa in Isa::available() {
+    for &isa in Isa::available() {
         let fast = InferenceNet::with_isa(net, isa);
         let table = fast.token_table(&vec![0.3f32; 3 * d]);
         let time = fast.time_table(0.5);

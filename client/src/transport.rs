@@ -123,7 +123,31 @@ pub struct Client {
     listener: Listener<Svc>,
     listener_id: u128,
     last_liveness_check: std::cell::Cell<Instant>,
+    /// Smoothed round trip of this client's recent answers (µs); decides
+    /// whether waiting starts with a short spin (see [`spin_window`]).
+    recent_rtt_us: std::cell::Cell<f64>,
     node: Node<Svc>,
+}
+
+/// Round trips at or below this are answered faster than a sleep/wake-up
+/// costs, so the client polls for them instead of sleeping.
+const SPIN_IF_RTT_BELOW: Duration = Duration::from_micros(200);
+
+/// How long to poll before sleeping: twice the smoothed round trip when
+/// recent answers came back within [`SPIN_IF_RTT_BELOW`], else nothing — a
+/// client whose requests take milliseconds (the daemon computing) never spins
+/// and leaves the CPU to the daemon.
+fn spin_window(recent_rtt_us: f64) -> Duration {
+    // Not finite (no answer yet) or slow: sleep at once.
+    if !(recent_rtt_us.is_finite() && recent_rtt_us <= SPIN_IF_RTT_BELOW.as_secs_f64() * 1e6) {
+        return Duration::ZERO;
+    }
+    let rtt = Duration::from_secs_f64(recent_rtt_us.max(0.0) / 1e6);
+    if rtt <= SPIN_IF_RTT_BELOW {
+        (rtt * 2).min(SPIN_IF_RTT_BELOW)
+    } else {
+        Duration::ZERO
+    }
 }
 
 /// A request buffer loaned from shared memory; write the cloud with
@@ -274,6 +298,8 @@ impl Client {
             listener,
             listener_id,
             last_liveness_check: std::cell::Cell::new(Instant::now()),
+            // Unknown until the first answer: start by sleeping.
+            recent_rtt_us: std::cell::Cell::new(f64::INFINITY),
             node,
         })
     }
@@ -392,8 +418,9 @@ impl Client {
         self.wait(&inflight.pending, inflight.request_id, inflight.start)
     }
 
-    /// Sleeps on the listener until the answer arrives, the daemon goes away
-    /// or the timeout passes.
+    /// Polls briefly when this client's answers come back within
+    /// microseconds ([`spin_window`]), then sleeps on the listener until the
+    /// answer arrives, the daemon goes away or the timeout passes.
     fn wait(&self, pending: &Pending, request_id: u64, start: Instant) -> Result<GoalResponse, ClientError> {
         // How often a sleeping client checks that the daemon still lives.
         const LIVENESS: Duration = Duration::from_millis(100);
@@ -407,15 +434,32 @@ impl Client {
             }
             Ok(None)
         };
+        let answered = |r: GoalResponse| {
+            let rtt = start.elapsed().as_secs_f64() * 1e6;
+            let old = self.recent_rtt_us.get();
+            self.recent_rtt_us.set(if old.is_finite() {
+                0.75 * old + 0.25 * rtt
+            } else {
+                rtt
+            });
+            Ok(r)
+        };
+        let spin_until = start + spin_window(self.recent_rtt_us.get());
+        while Instant::now() < spin_until {
+            if let Some(r) = ours(pending)? {
+                return answered(r);
+            }
+            std::hint::spin_loop();
+        }
         loop {
             if let Some(r) = ours(pending)? {
-                return Ok(r);
+                return answered(r);
             }
             if !pending.is_connected() {
                 // The daemon drops its side right after answering: the answer
                 // may have landed between the receive above and this check.
                 if let Some(r) = ours(pending)? {
-                    return Ok(r);
+                    return answered(r);
                 }
                 return Err(ClientError::DaemonGone {
                     service: self.config.service.clone(),
@@ -442,5 +486,19 @@ impl Client {
                 let _ = self.node.try_cleanup_dead_nodes();
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_fast_answers_make_the_client_spin() {
+        assert_eq!(spin_window(f64::INFINITY), Duration::ZERO, "no answer yet: sleep");
+        assert_eq!(spin_window(30_000.0), Duration::ZERO, "a planning request: sleep");
+        assert_eq!(spin_window(201.0), Duration::ZERO);
+        assert_eq!(spin_window(20.0), Duration::from_micros(40));
+        assert_eq!(spin_window(150.0), SPIN_IF_RTT_BELOW, "capped");
     }
 }

@@ -42,6 +42,8 @@ type Active = ActiveRequest<Svc, [Point], RequestHeader, GoalResponse, ()>;
 
 /// How often the loop wakes with no requests, to reclaim dead clients.
 const HOUSEKEEPING: Duration = Duration::from_secs(1);
+/// How long the daemon polls for a next request after answering (see `spin_for_next`).
+const SPIN_AFTER_ANSWER: Duration = Duration::from_micros(50);
 /// At most one log line per status and this interval (with a count of the rest).
 const REJECT_LOG_INTERVAL: Duration = Duration::from_secs(1);
 
@@ -439,6 +441,9 @@ impl Daemon {
             while !self.queue.is_empty() {
                 self.run_batch(&ports);
                 self.intake(&ports)?;
+                if self.queue.is_empty() {
+                    self.spin_for_next(&ports)?;
+                }
             }
             if housekeeping {
                 let cleaned = ports.node.try_cleanup_dead_nodes();
@@ -453,6 +458,20 @@ impl Daemon {
         drop(wake);
         drop(tick);
         Ok(self.stats)
+    }
+
+    /// Right after answering, poll the server for [`SPIN_AFTER_ANSWER`]
+    /// before sleeping: a client in a tight loop sends its next request
+    /// within microseconds, and a WaitSet wake-up costs tens of them. The
+    /// daemon spins only here — never while computing, never when idle for
+    /// longer than this window — so an idle daemon stays at ≈ 0 % CPU.
+    fn spin_for_next(&mut self, ports: &Ports) -> Result<(), ServeError> {
+        let until = Instant::now() + SPIN_AFTER_ANSWER;
+        while self.queue.is_empty() && Instant::now() < until {
+            std::hint::spin_loop();
+            self.intake(ports)?;
+        }
+        Ok(())
     }
 
     /// The batching window: while fewer requests are queued than clients are

@@ -13,7 +13,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::committed_assets;
 
-fn assets() -> &'static AssetLibrary {
+/// The committed asset library, loaded once per process.
+pub fn assets() -> &'static AssetLibrary {
     static A: OnceLock<AssetLibrary> = OnceLock::new();
     A.get_or_init(|| AssetLibrary::load(&committed_assets()).expect("committed assets load"))
 }

@@ -3,7 +3,18 @@
 //! off), the IPC-only mode (fixed answers: transport cost alone) and the
 //! Unix-socket + bincode 2 baseline, all in one run on one machine.
 //!
-//! `cargo run --release -p lhgd-benches --bin e2e -- [--requests 20] [--quick] [--out DIR]`
+//! `cargo run --release -p lhgd-benches --bin e2e -- [--requests 200] [--runs 3] [--quick] [--out DIR]`
+//!
+//! Every configuration is measured `--runs` times (each run a fresh daemon);
+//! each measurement starts with `--warmup` requests per client that are not
+//! recorded, and records about `--requests` round trips in all (split over
+//! the clients). The table gives the median over the runs of each quantile
+//! and its spread (min–max over the runs).
+//!
+//! Two query mixes: the harness's (`mug_query`: whole-surface clouds, the mug
+//! named in 3 of 4 queries) and the user's setting (`view`: one camera's
+//! view with 1 mm noise and 1 % flying pixels, no mug named — the completed
+//! unknown-mug model).
 //!
 //! Writes `e2e.json` and `e2e.png` into `--out` (default `benches/`) and
 //! prints a markdown table. Every loop is bounded; the run stops by itself.
@@ -28,9 +39,15 @@ use serde_json::{Value, json};
 
 #[derive(Parser)]
 struct Args {
-    /// Requests per client per configuration.
-    #[arg(long, default_value_t = 20)]
+    /// Recorded requests per configuration (over all its clients).
+    #[arg(long, default_value_t = 200)]
     requests: usize,
+    /// Unrecorded requests per client before the recorded ones.
+    #[arg(long, default_value_t = 5)]
+    warmup: usize,
+    /// Repetitions of the whole set (fresh daemons each time).
+    #[arg(long, default_value_t = 3)]
+    runs: usize,
     /// IPC-only requests per configuration (they are cheap).
     #[arg(long, default_value_t = 2000)]
     ipc_requests: usize,
@@ -52,6 +69,38 @@ struct Args {
     k: usize,
     #[arg(long, hide = true, default_value_t = 1)]
     seed: u64,
+    #[arg(long, hide = true, default_value = "mix")]
+    queries: String,
+}
+
+/// The user's setting: one camera view (1 mm noise, 1 % flying pixels) of a
+/// held-out mug, no mug named, the pose given.
+fn view_query(seed: u64, points: usize, k: usize) -> GoalQuery {
+    use lhgd::dataset::samples::{CloudOptions, observe};
+    use lhgd_engine::geometry::pose_to_array;
+    let mut q = mug_query(seed, points, k);
+    let mug = lhgd_tests::clients::assets()
+        .mug("mug_unseen_000")
+        .expect("shipped held-out mug");
+    let mug_pose = pose_from_array(q.mug_pose.expect("mug_query gives the pose")).unwrap();
+    let opts = CloudOptions {
+        points,
+        noise_std: 0.001,
+        single_view: 1.0,
+        outliers: 0.01,
+    };
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed ^ 0x5eed);
+    q.cloud = observe(mug, &mug_pose, &opts, &mut rng);
+    q.mug_pose = Some(pose_to_array(&mug_pose));
+    q.known_mug = None;
+    q
+}
+
+fn query(mix: &str, seed: u64, points: usize, k: usize) -> GoalQuery {
+    match mix {
+        "view" => view_query(seed, points, k),
+        _ => mug_query(seed, points, k),
+    }
 }
 
 fn unix_ns() -> u64 {
@@ -61,11 +110,11 @@ fn unix_ns() -> u64 {
 /// Worker: send `requests` queries, report round trips (µs) and the span.
 fn worker(a: &Args) {
     let queries: Vec<GoalQuery> = (0..a.requests.min(64))
-        .map(|i| mug_query(a.seed * 1000 + i as u64, a.points, a.k))
+        .map(|i| query(&a.queries, a.seed * 1000 + i as u64, a.points, a.k))
         .collect();
     let mut rtts = Vec::with_capacity(a.requests);
     let mut errors = 0usize;
-    let start = unix_ns();
+    let mut start = unix_ns();
     match a.transport.as_str() {
         "iox" => {
             let client = Client::connect(&ClientConfig {
@@ -74,6 +123,10 @@ fn worker(a: &Args) {
                 max_points: a.points,
             })
             .expect("connect");
+            for i in 0..a.warmup {
+                let _ = client.plan(&queries[i % queries.len()]);
+            }
+            start = unix_ns();
             for i in 0..a.requests {
                 let t = Instant::now();
                 match client.plan(&queries[i % queries.len()]) {
@@ -85,7 +138,7 @@ fn worker(a: &Args) {
         _ => {
             let mut s = UnixStream::connect(&a.target).expect("connect to the UDS baseline");
             let mut buf = Vec::new();
-            for i in 0..a.requests {
+            for i in 0..a.warmup + a.requests {
                 let q = &queries[i % queries.len()];
                 let Instruction::Text(text) = &q.instruction else {
                     unreachable!()
@@ -103,6 +156,10 @@ fn worker(a: &Args) {
                 let t = Instant::now();
                 write_frame(&mut s, &r).expect("send");
                 let resp: UdsResponse = read_frame(&mut s, &mut buf).expect("receive");
+                if i < a.warmup {
+                    start = unix_ns();
+                    continue;
+                }
                 if resp.status == 0 {
                     rtts.push(t.elapsed().as_nanos() as u64);
                 } else {
@@ -165,22 +222,31 @@ fn summarise(
     }
 }
 
+/// What each worker of a configuration sends.
+struct Load<'a> {
+    mix: &'a str,
+    requests: usize,
+    warmup: usize,
+}
+
 fn run_workers(
     transport: &str,
     target: &str,
     clients: usize,
-    requests: usize,
+    load: &Load,
     points: usize,
     k: usize,
 ) -> (Vec<u64>, usize, f64) {
     let exe = std::env::current_exe().unwrap();
+    let per_client = load.requests.div_ceil(clients);
     let children: Vec<_> = (0..clients)
         .map(|c| {
             Command::new(&exe)
                 .args(["--worker", "--transport", transport, "--target", target])
+                .args(["--queries", load.mix, "--warmup", &load.warmup.to_string()])
                 .args([
                     "--requests",
-                    &requests.to_string(),
+                    &per_client.to_string(),
                     "--points",
                     &points.to_string(),
                 ])
@@ -227,11 +293,15 @@ fn start_daemon(dir: &Path, tag: &str, overrides: &[(&str, &str)], extra: &[&str
 }
 
 /// The in-process floor: the same queries through `Pipeline::plan` here.
-fn in_process(p: &Pipeline, requests: usize, points: usize, k: usize) -> Row {
+fn in_process(p: &Pipeline, load: &Load, points: usize, k: usize) -> Row {
     let mut ns = Vec::new();
-    let t0 = Instant::now();
-    for i in 0..requests {
-        let q = mug_query(1000 + i as u64, points, k);
+    let mut t0 = Instant::now();
+    for i in 0..load.warmup + load.requests {
+        if i == load.warmup {
+            ns.clear();
+            t0 = Instant::now();
+        }
+        let q = query(load.mix, 1000 + (i % 64) as u64, points, k);
         let Instruction::Text(text) = q.instruction else {
             unreachable!()
         };
@@ -252,16 +322,21 @@ fn in_process(p: &Pipeline, requests: usize, points: usize, k: usize) -> Row {
         ns.push(t.elapsed().as_nanos() as u64);
         assert!(r[0].is_ok(), "{:?}", r[0]);
     }
-    summarise("in-process", points, k, 1, ns, 0, t0.elapsed().as_secs_f64())
+    let path = if load.mix == "view" {
+        "in-process, one view, unknown mug"
+    } else {
+        "in-process"
+    };
+    summarise(path, points, k, 1, ns, 0, t0.elapsed().as_secs_f64())
 }
 
-fn table(rows: &[Row]) -> String {
+fn table(rows: &[(Row, [(f64, f64); 3])]) -> String {
     let mut s = String::from(
-        "| path | points | K | clients | n | errors | p50 ms | p99 ms | p99.9 ms | max ms | req/s |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| path | points | K | clients | n | errors | p50 ms [runs] | p99 ms [runs] | p99.9 ms | max ms | req/s [runs] |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
-    for r in rows {
+    for (r, [p50, p99, rps]) in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} |\n",
+            "| {} | {} | {} | {} | {} | {} | {:.3} [{:.3}–{:.3}] | {:.3} [{:.3}–{:.3}] | {:.3} | {:.3} | {:.1} [{:.1}–{:.1}] |\n",
             r.path,
             r.points,
             r.k,
@@ -269,10 +344,16 @@ fn table(rows: &[Row]) -> String {
             r.n,
             r.errors,
             r.p50_us / 1e3,
+            p50.0 / 1e3,
+            p50.1 / 1e3,
             r.p99_us / 1e3,
+            p99.0 / 1e3,
+            p99.1 / 1e3,
             r.p999_us / 1e3,
             r.max_us / 1e3,
-            r.throughput
+            r.throughput,
+            rps.0,
+            rps.1
         );
     }
     s
@@ -324,79 +405,101 @@ fn plot(rows: &[Row], path: &Path) {
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
 }
 
-fn main() {
-    let a = Args::parse();
-    if a.worker {
-        worker(&a);
-        return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let (requests, ipc_requests) = if a.quick {
-        (2, 50)
-    } else {
-        (a.requests, a.ipc_requests)
+/// CPU used by process `pid` over `window` (percent of one core), from
+/// `/proc/<pid>/stat` (utime + stime, in clock ticks of 1/100 s on Linux).
+fn idle_cpu_percent(pid: u32, window: Duration) -> f64 {
+    let ticks = || -> f64 {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        // Fields after the command name, which is parenthesised and may hold spaces.
+        let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let num = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+        num(11) + num(12)
     };
-    let ks: &[usize] = if a.quick { &[1, 8] } else { &[1, 8, 32] };
-    let clients: &[usize] = if a.quick { &[1, 2] } else { &[1, 2, 4, 8] };
-    let big = if a.quick { 2048 } else { 16384 };
+    let (t0, c0) = (Instant::now(), ticks());
+    std::thread::sleep(window);
+    let (c1, dt) = (ticks(), t0.elapsed().as_secs_f64());
+    (c1 - c0) / 100.0 / dt * 100.0
+}
+
+/// One run of every configuration.
+/// Returns the rows, and the daemon's start-to-ready time (s) and idle CPU (%).
+fn run_once(
+    dir: &Path,
+    requests: usize,
+    ipc_requests: usize,
+    warmup: usize,
+    quick: bool,
+) -> (Vec<Row>, (f64, f64)) {
+    let ks: &[usize] = if quick { &[1, 8] } else { &[1, 8, 32] };
+    let clients: &[usize] = if quick { &[1, 2] } else { &[1, 2, 4, 8] };
+    let big = if quick { 2048 } else { 16384 };
     let k_main = *ks.last().unwrap();
+    let mix = Load {
+        mix: "mix",
+        requests,
+        warmup,
+    };
+    let view = Load { mix: "view", ..mix };
+    let ipc = Load {
+        requests: ipc_requests,
+        ..mix
+    };
     let mut rows = Vec::new();
-    let t0 = Instant::now();
 
     eprintln!("in-process floor …");
-    let cfg_path = write_config("rack.toml", dir.path(), "lhgd-bench/inproc", &[]);
+    let cfg_path = write_config("rack.toml", dir, "lhgd-bench/inproc", &[]);
     let checked = lhgd_daemon::config::Config::read(&cfg_path)
         .and_then(|c| c.check(&cfg_path))
         .expect("configs/rack.toml loads");
     for &k in ks {
-        rows.push(in_process(&checked.pipeline, requests, 1024, k));
+        rows.push(in_process(&checked.pipeline, &mix, 1024, k));
     }
-    rows.push(in_process(&checked.pipeline, requests, big, k_main));
+    rows.push(in_process(&checked.pipeline, &mix, big, k_main));
+    rows.push(in_process(&checked.pipeline, &view, 1024, k_main));
     drop(checked);
 
     eprintln!("iceoryx2 daemon, batching on …");
-    let mut d = start_daemon(dir.path(), "e2e", &[], &[]);
+    let started = Instant::now();
+    let mut d = start_daemon(dir, "e2e", &[], &[]);
+    let ready_s = started.elapsed().as_secs_f64();
+    let idle = idle_cpu_percent(d.pid(), Duration::from_secs(3));
     for &k in ks {
-        let (ns, e, span) = run_workers("iox", &d.service, 1, requests, 1024, k);
+        let (ns, e, span) = run_workers("iox", &d.service, 1, &mix, 1024, k);
         rows.push(summarise("iceoryx2", 1024, k, 1, ns, e, span));
     }
-    let (ns, e, span) = run_workers("iox", &d.service, 1, requests, big, k_main);
+    let (ns, e, span) = run_workers("iox", &d.service, 1, &mix, big, k_main);
     rows.push(summarise("iceoryx2", big, k_main, 1, ns, e, span));
+    let (ns, e, span) = run_workers("iox", &d.service, 1, &view, 1024, k_main);
+    rows.push(summarise(
+        "iceoryx2, one view, unknown mug",
+        1024,
+        k_main,
+        1,
+        ns,
+        e,
+        span,
+    ));
     for &c in &clients[1..] {
-        let (ns, e, span) = run_workers("iox", &d.service, c, requests, 1024, k_main);
+        let (ns, e, span) = run_workers("iox", &d.service, c, &mix, 1024, k_main);
         rows.push(summarise("iceoryx2", 1024, k_main, c, ns, e, span));
     }
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
 
-    let c_batch = *clients
-        .iter()
-        .find(|&&c| c >= 4)
-        .unwrap_or(clients.last().unwrap());
-    eprintln!("iceoryx2 daemon, batching off, {c_batch} clients …");
-    let mut d = start_daemon(
-        dir.path(),
-        "e2e-nobatch",
-        &[("max_batch = 8", "max_batch = 1")],
-        &[],
-    );
-    let (ns, e, span) = run_workers("iox", &d.service, c_batch, requests, 1024, k_main);
-    rows.push(summarise(
-        "iceoryx2, batching off",
-        1024,
-        k_main,
-        c_batch,
-        ns,
-        e,
-        span,
-    ));
+    eprintln!("iceoryx2 daemon, batching off …");
+    let mut d = start_daemon(dir, "e2e-nobatch", &[("max_batch = 8", "max_batch = 1")], &[]);
+    for &c in &clients[1..] {
+        let (ns, e, span) = run_workers("iox", &d.service, c, &mix, 1024, k_main);
+        rows.push(summarise("iceoryx2, batching off", 1024, k_main, c, ns, e, span));
+    }
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
 
     eprintln!("IPC-only (fixed answers) …");
-    let mut d = start_daemon(dir.path(), "e2e-ipc", &[], &["--ipc-only"]);
+    let mut d = start_daemon(dir, "e2e-ipc", &[], &["--ipc-only"]);
     for pts in [1024, big] {
-        let (ns, e, span) = run_workers("iox", &d.service, 1, ipc_requests, pts, k_main);
+        let (ns, e, span) = run_workers("iox", &d.service, 1, &ipc, pts, k_main);
         rows.push(summarise("iceoryx2 IPC-only", pts, k_main, 1, ns, e, span));
     }
     d.signal("TERM");
@@ -404,25 +507,92 @@ fn main() {
 
     eprintln!("UDS + bincode baseline …");
     for (ipc_only, label) in [(true, "UDS+bincode IPC-only"), (false, "UDS+bincode")] {
-        let sock = dir.path().join(format!("uds-{ipc_only}.sock"));
+        let sock = dir.join(format!("uds-{ipc_only}.sock"));
         let sock_s = sock.display().to_string();
         let mut extra = vec!["--uds", sock_s.as_str()];
         if ipc_only {
             extra.push("--ipc-only");
         }
-        let d = start_daemon(dir.path(), "e2e-uds", &[], &extra);
+        let d = start_daemon(dir, "e2e-uds", &[], &extra);
         let sizes: Vec<usize> = if ipc_only { vec![1024, big] } else { vec![1024] };
         for pts in sizes {
-            let n = if ipc_only { ipc_requests } else { requests };
-            let (ns, e, span) = run_workers("uds", &sock_s, 1, n, pts, k_main);
+            let load = if ipc_only { &ipc } else { &mix };
+            let (ns, e, span) = run_workers("uds", &sock_s, 1, load, pts, k_main);
             rows.push(summarise(label, pts, k_main, 1, ns, e, span));
         }
         drop(d);
     }
+    (rows, (ready_s, idle))
+}
+
+/// Median of the runs' values, and their min–max.
+fn spread(v: &[f64]) -> (f64, f64, f64) {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[0], v[v.len() - 1])
+}
+
+/// One row per configuration: each quantile's median over the runs; n and
+/// errors summed.
+fn combine(runs: &[Vec<Row>]) -> Vec<(Row, [(f64, f64); 3])> {
+    (0..runs[0].len())
+        .map(|i| {
+            let all: Vec<&Row> = runs.iter().map(|r| &r[i]).collect();
+            let pick = |f: &dyn Fn(&Row) -> f64| spread(&all.iter().map(|r| f(r)).collect::<Vec<_>>());
+            let (p50, p50_lo, p50_hi) = pick(&|r| r.p50_us);
+            let (p99, p99_lo, p99_hi) = pick(&|r| r.p99_us);
+            let (rps, rps_lo, rps_hi) = pick(&|r| r.throughput);
+            let row = Row {
+                n: all.iter().map(|r| r.n).sum(),
+                errors: all.iter().map(|r| r.errors).sum(),
+                p50_us: p50,
+                p99_us: p99,
+                p999_us: pick(&|r| r.p999_us).0,
+                max_us: all.iter().map(|r| r.max_us).fold(0.0, f64::max),
+                throughput: rps,
+                ..all[0].clone()
+            };
+            (row, [(p50_lo, p50_hi), (p99_lo, p99_hi), (rps_lo, rps_hi)])
+        })
+        .collect()
+}
+
+fn main() {
+    let a = Args::parse();
+    if a.worker {
+        worker(&a);
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (requests, ipc_requests, runs) = if a.quick {
+        (2, 50, 1)
+    } else {
+        (a.requests, a.ipc_requests, a.runs.max(1))
+    };
+    let t0 = Instant::now();
+    let (all_runs, daemon): (Vec<Vec<Row>>, Vec<(f64, f64)>) = (0..runs)
+        .map(|r| {
+            eprintln!("run {} of {runs}", r + 1);
+            run_once(dir.path(), requests, ipc_requests, a.warmup, a.quick)
+        })
+        .unzip();
+    let combined = combine(&all_runs);
+    let rows: Vec<Row> = combined.iter().map(|(r, _)| r.clone()).collect();
 
     let elapsed = t0.elapsed().as_secs_f64();
-    let md = table(&rows);
+    let md = table(&combined);
     println!("{md}");
+    let ready: Vec<f64> = daemon.iter().map(|d| d.0).collect();
+    let idle: Vec<f64> = daemon.iter().map(|d| d.1).collect();
+    println!(
+        "Daemon start to `ready`: {:.2} s [{:.2}–{:.2}]; idle daemon CPU over 3 s: {:.2} % [{:.2}–{:.2}] of one core.",
+        spread(&ready).0,
+        spread(&ready).1,
+        spread(&ready).2,
+        spread(&idle).0,
+        spread(&idle).1,
+        spread(&idle).2
+    );
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -441,7 +611,11 @@ fn main() {
     std::fs::create_dir_all(&a.out).unwrap();
     let report = json!({
         "machine": {"cpu": cpu, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)},
-        "requests_per_client": requests, "ipc_requests": ipc_requests, "elapsed_s": elapsed, "rows": json_rows,
+        "requests_per_row": requests, "ipc_requests": ipc_requests, "warmup_per_client": a.warmup, "runs": runs,
+        "daemon_start_to_ready_s": ready, "daemon_idle_cpu_percent": idle,
+        "elapsed_s": elapsed, "rows": json_rows,
+        "per_run": all_runs.iter().map(|run| run.iter().map(|r| json!({"path": r.path, "points": r.points, "k": r.k,
+            "clients": r.clients, "p50_us": r.p50_us, "p99_us": r.p99_us, "p999_us": r.p999_us, "throughput_rps": r.throughput})).collect::<Vec<_>>()).collect::<Vec<_>>(),
     });
     std::fs::write(
         a.out.join("e2e.json"),

@@ -49,8 +49,8 @@ impl Norm {
     fn forward(&self, x: &[f32], y: &mut [f32]) {
         let d = self.gamma.len();
         for (xr, yr) in x.chunks_exact(d).zip(y.chunks_exact_mut(d)) {
-            let mean = xr.iter().sum::<f32>() / d as f32;
-            let var = xr.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
+            let mean = sum(xr, 0.0, false) / d as f32;
+            let var = sum(xr, mean, true) / d as f32;
             let inv = 1.0 / (var + LN_EPS as f32).sqrt();
             for i in 0..d {
                 yr[i] = (xr[i] - mean) * inv * self.gamma[i] + self.beta[i];
@@ -176,8 +176,40 @@ fn softmax_in_place(v: &mut [f32]) {
     }
 }
 
+/// Lanes of the partial sums in [`dot`] and [`sum`]: independent chains the
+/// compiler can keep in one vector register, where a single running sum would
+/// be one long chain of dependent additions.
+const LANES: usize = 16;
+
 fn dot(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let mut acc = [0f32; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..LANES {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// Σ aᵢ, or Σ (aᵢ − mean)² when `squared`.
+fn sum(a: &[f32], mean: f32, squared: bool) -> f32 {
+    let term = |v: f32| if squared { (v - mean) * (v - mean) } else { v };
+    let mut acc = [0f32; LANES];
+    let c = a.chunks_exact(LANES);
+    let tail: f32 = c.remainder().iter().map(|&v| term(v)).sum();
+    for x in c {
+        for i in 0..LANES {
+            acc[i] += term(x[i]);
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 impl InferenceNet {
@@ -440,7 +472,7 @@ mod tests {
         let want = values(net.step(ctx.clone(), pose.clone(), Tensor::<1>::full([rows], t, &device)));
         let ctx_v = values(ctx);
         let pose_v = values(pose);
-        for isa in Isa::available() {
+        for &isa in Isa::available() {
             let fast = InferenceNet::with_isa(&net, isa);
             let tables: Vec<TokenTable> = (0..rows)
                 .map(|r| fast.token_table(&ctx_v[r * 3 * d..(r + 1) * 3 * d]))

@@ -31,27 +31,33 @@ pub enum Isa {
 impl Isa {
     /// The best path this CPU supports.
     pub fn detect() -> Isa {
-        *Self::available().first().unwrap_or(&Isa::Portable)
+        Self::available()[0]
     }
 
-    /// Every path this CPU can run, best first (`Portable` always last).
-    pub fn available() -> Vec<Isa> {
-        let mut v = Vec::new();
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-                && std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
+    /// Every path this CPU can run, best first (`Portable` always last);
+    /// detected once per process.
+    pub fn available() -> &'static [Isa] {
+        static AVAILABLE: std::sync::OnceLock<Vec<Isa>> = std::sync::OnceLock::new();
+        AVAILABLE.get_or_init(|| {
+            let mut v = Vec::new();
+            #[cfg(target_arch = "x86_64")]
             {
-                v.push(Isa::Avx512);
+                let has = |f: &str| match f {
+                    "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
+                    "avx512vl" => std::arch::is_x86_feature_detected!("avx512vl"),
+                    "avx2" => std::arch::is_x86_feature_detected!("avx2"),
+                    _ => std::arch::is_x86_feature_detected!("fma"),
+                };
+                if ["avx512f", "avx512vl", "avx2", "fma"].iter().all(|f| has(f)) {
+                    v.push(Isa::Avx512);
+                }
+                if has("avx2") && has("fma") {
+                    v.push(Isa::Avx2Fma);
+                }
             }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                v.push(Isa::Avx2Fma);
-            }
-        }
-        v.push(Isa::Portable);
-        v
+            v.push(Isa::Portable);
+            v
+        })
     }
 
     /// A short name for reports.
@@ -71,6 +77,35 @@ pub struct Dense {
     pub n: usize,
     pub w: Vec<f32>,
     pub b: Vec<f32>,
+    /// `W` and `b` cut into column panels of 32 and of 16 (zero-padded past
+    /// `n`), each panel `k × width` contiguous: a tile then reads its weights
+    /// sequentially instead of one cache line per input index.
+    panels32: Panels,
+    panels16: Panels,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Panels {
+    w: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl Panels {
+    fn new(k: usize, n: usize, w: &[f32], b: &[f32], width: usize) -> Panels {
+        let count = n.div_ceil(width);
+        let mut pw = vec![0f32; count * k * width];
+        let mut pb = vec![0f32; count * width];
+        for p in 0..count {
+            for c in 0..width.min(n - p * width) {
+                let col = p * width + c;
+                pb[p * width + c] = b[col];
+                for kk in 0..k {
+                    pw[(p * k + kk) * width + c] = w[kk * n + col];
+                }
+            }
+        }
+        Panels { w: pw, b: pb }
+    }
 }
 
 impl Dense {
@@ -78,7 +113,16 @@ impl Dense {
     pub fn new(k: usize, n: usize, w: Vec<f32>, b: Vec<f32>) -> Dense {
         assert_eq!(w.len(), k * n, "dense weight is not {k}×{n}");
         assert_eq!(b.len(), n, "dense bias is not {n} long");
-        Dense { k, n, w, b }
+        let panels32 = Panels::new(k, n, &w, &b, 32);
+        let panels16 = Panels::new(k, n, &w, &b, 16);
+        Dense {
+            k,
+            n,
+            w,
+            b,
+            panels32,
+            panels16,
+        }
     }
 
     /// `rows` rows of `x` (`rows × k`) into `y` (`rows × n`); `relu` clamps
@@ -108,7 +152,7 @@ impl Dense {
                 // SAFETY: as above.
                 unsafe { dense_avx2(self, x, y, relu) }
             }
-            _ => dense_rows::<false, 16>(self, x, y, relu),
+            _ => dense_rows(self, x, y, relu),
         }
     }
 }
@@ -116,81 +160,162 @@ impl Dense {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
 fn dense_avx512(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
-    dense_rows::<true, 32>(l, x, y, relu)
+    // 8 rows × 2 vectors = 16 of the 32 zmm registers as accumulators.
+    tiles(l, x, y, 8, |m, xs, ys| match m {
+        8 => x86::panel512::<8>(l, xs, ys, relu),
+        7 => x86::panel512::<7>(l, xs, ys, relu),
+        6 => x86::panel512::<6>(l, xs, ys, relu),
+        5 => x86::panel512::<5>(l, xs, ys, relu),
+        4 => x86::panel512::<4>(l, xs, ys, relu),
+        3 => x86::panel512::<3>(l, xs, ys, relu),
+        2 => x86::panel512::<2>(l, xs, ys, relu),
+        _ => x86::panel512::<1>(l, xs, ys, relu),
+    })
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn dense_avx2(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
-    dense_rows::<true, 16>(l, x, y, relu)
+    // 4 rows × 2 vectors = 8 of the 16 ymm registers as accumulators.
+    tiles(l, x, y, 4, |m, xs, ys| match m {
+        4 => x86::panel256::<4>(l, xs, ys, relu),
+        3 => x86::panel256::<3>(l, xs, ys, relu),
+        2 => x86::panel256::<2>(l, xs, ys, relu),
+        _ => x86::panel256::<1>(l, xs, ys, relu),
+    })
 }
 
-/// Rows in tiles of [`MR`], then one at a time.
-const MR: usize = 4;
-
+/// Rows in tiles of `mr` (the last one shorter), each handed to `tile`.
 #[inline(always)]
-fn dense_rows<const FMA: bool, const NR: usize>(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
-    let (k, n) = (l.k, l.n);
-    let rows = x.len() / k.max(1);
+fn tiles(l: &Dense, x: &[f32], y: &mut [f32], mr: usize, mut tile: impl FnMut(usize, &[f32], &mut [f32])) {
+    let rows = x.len() / l.k.max(1);
     let mut r = 0;
-    while r + MR <= rows {
-        tile::<MR, FMA, NR>(l, &x[r * k..(r + MR) * k], &mut y[r * n..(r + MR) * n], relu);
-        r += MR;
-    }
     while r < rows {
-        tile::<1, FMA, NR>(l, &x[r * k..(r + 1) * k], &mut y[r * n..(r + 1) * n], relu);
-        r += 1;
+        let m = (rows - r).min(mr);
+        tile(m, &x[r * l.k..(r + m) * l.k], &mut y[r * l.n..(r + m) * l.n]);
+        r += m;
     }
 }
 
-#[inline(always)]
-fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
-    if FMA { a.mul_add(b, c) } else { a * b + c }
+/// The register tiles: `M` rows × one packed panel (two vectors) held in
+/// registers over the whole input index. Padded columns are computed and
+/// dropped, so every real element is the same fused chain as `mul_add` in a loop.
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::Dense;
+    use std::arch::x86_64::*;
+
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    pub(super) fn panel512<const M: usize>(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
+        const W: usize = 32;
+        let (k, n, p) = (l.k, l.n, &l.panels32);
+        assert!(x.len() == M * k && y.len() == M * n && p.w.len() == n.div_ceil(W) * k * W);
+        let zero = _mm512_setzero_ps();
+        for panel in 0..n.div_ceil(W) {
+            let base = p.w[panel * k * W..(panel + 1) * k * W].as_ptr();
+            let mut acc = [[zero; 2]; M];
+            for kk in 0..k {
+                // SAFETY: kk < k: both 16-float loads lie inside this panel's k × 32 block.
+                let (w0, w1) = unsafe {
+                    (
+                        _mm512_loadu_ps(base.add(kk * W)),
+                        _mm512_loadu_ps(base.add(kk * W + 16)),
+                    )
+                };
+                for (r, a) in acc.iter_mut().enumerate() {
+                    // SAFETY: r < M and kk < k, inside `x` (asserted M × k).
+                    let xv = _mm512_set1_ps(unsafe { *x.as_ptr().add(r * k + kk) });
+                    a[0] = _mm512_fmadd_ps(xv, w0, a[0]);
+                    a[1] = _mm512_fmadd_ps(xv, w1, a[1]);
+                }
+            }
+            let bias = &p.b[panel * W..(panel + 1) * W];
+            let cols = W.min(n - panel * W);
+            for (r, a) in acc.iter().enumerate() {
+                let mut out = [0f32; W];
+                for (h, v) in a.iter().enumerate() {
+                    // SAFETY: 16 floats at 16·h lie inside `bias` and `out` (both 32 long).
+                    unsafe {
+                        let mut v = _mm512_add_ps(*v, _mm512_loadu_ps(bias.as_ptr().add(16 * h)));
+                        if relu {
+                            // max(0, v) returns v when v is NaN (its second operand).
+                            v = _mm512_max_ps(zero, v);
+                        }
+                        _mm512_storeu_ps(out.as_mut_ptr().add(16 * h), v);
+                    }
+                }
+                y[r * n + panel * W..r * n + panel * W + cols].copy_from_slice(&out[..cols]);
+            }
+        }
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn panel256<const M: usize>(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
+        const W: usize = 16;
+        let (k, n, p) = (l.k, l.n, &l.panels16);
+        assert!(x.len() == M * k && y.len() == M * n && p.w.len() == n.div_ceil(W) * k * W);
+        let zero = _mm256_setzero_ps();
+        for panel in 0..n.div_ceil(W) {
+            let base = p.w[panel * k * W..(panel + 1) * k * W].as_ptr();
+            let mut acc = [[zero; 2]; M];
+            for kk in 0..k {
+                // SAFETY: kk < k: both 8-float loads lie inside this panel's k × 16 block.
+                let (w0, w1) = unsafe {
+                    (
+                        _mm256_loadu_ps(base.add(kk * W)),
+                        _mm256_loadu_ps(base.add(kk * W + 8)),
+                    )
+                };
+                for (r, a) in acc.iter_mut().enumerate() {
+                    // SAFETY: r < M and kk < k, inside `x` (asserted M × k).
+                    let xv = _mm256_set1_ps(unsafe { *x.as_ptr().add(r * k + kk) });
+                    a[0] = _mm256_fmadd_ps(xv, w0, a[0]);
+                    a[1] = _mm256_fmadd_ps(xv, w1, a[1]);
+                }
+            }
+            let bias = &p.b[panel * W..(panel + 1) * W];
+            let cols = W.min(n - panel * W);
+            for (r, a) in acc.iter().enumerate() {
+                let mut out = [0f32; W];
+                for (h, v) in a.iter().enumerate() {
+                    // SAFETY: 8 floats at 8·h lie inside `bias` and `out` (both 16 long).
+                    unsafe {
+                        let mut v = _mm256_add_ps(*v, _mm256_loadu_ps(bias.as_ptr().add(8 * h)));
+                        if relu {
+                            v = _mm256_max_ps(zero, v);
+                        }
+                        _mm256_storeu_ps(out.as_mut_ptr().add(8 * h), v);
+                    }
+                }
+                y[r * n + panel * W..r * n + panel * W + cols].copy_from_slice(&out[..cols]);
+            }
+        }
+    }
+}
+
+/// The portable path: a plain multiply-add chain per element (no FMA: the
+/// baseline x86-64 target has none, and `mul_add` would call libm).
+fn dense_rows(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
+    let (k, n) = (l.k, l.n);
+    for (xr, yr) in x.chunks_exact(k).zip(y.chunks_exact_mut(n)) {
+        let mut acc = vec![0f32; n];
+        for (kk, &xv) in xr.iter().enumerate() {
+            for (a, &wv) in acc.iter_mut().zip(&l.w[kk * n..(kk + 1) * n]) {
+                *a = xv * wv + *a;
+            }
+        }
+        for ((o, a), &bv) in yr.iter_mut().zip(&acc).zip(&l.b) {
+            *o = finish(*a, bv, relu);
+        }
+    }
 }
 
 #[inline(always)]
 fn finish(acc: f32, bias: f32, relu: bool) -> f32 {
     let v = acc + bias;
     if relu && v < 0.0 { 0.0 } else { v }
-}
-
-/// `M` rows × all columns: `NR`-wide column blocks in registers, then the
-/// column tail element by element (same chain of operations per element).
-#[inline(always)]
-fn tile<const M: usize, const FMA: bool, const NR: usize>(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
-    let (k, n) = (l.k, l.n);
-    let xr: [&[f32]; M] = std::array::from_fn(|r| &x[r * k..(r + 1) * k]);
-    let mut j = 0;
-    while j + NR <= n {
-        let mut acc = [[0f32; NR]; M];
-        for kk in 0..k {
-            let w: &[f32; NR] = l.w[kk * n + j..kk * n + j + NR].try_into().expect("NR columns");
-            for r in 0..M {
-                let xv = xr[r][kk];
-                for c in 0..NR {
-                    acc[r][c] = madd::<FMA>(xv, w[c], acc[r][c]);
-                }
-            }
-        }
-        for r in 0..M {
-            let out: &mut [f32; NR] = (&mut y[r * n + j..r * n + j + NR])
-                .try_into()
-                .expect("NR columns");
-            for c in 0..NR {
-                out[c] = finish(acc[r][c], l.b[j + c], relu);
-            }
-        }
-        j += NR;
-    }
-    for c in j..n {
-        for r in 0..M {
-            let mut a = 0f32;
-            for kk in 0..k {
-                a = madd::<FMA>(xr[r][kk], l.w[kk * n + c], a);
-            }
-            y[r * n + c] = finish(a, l.b[c], relu);
-        }
-    }
 }
 
 #[cfg(test)]
@@ -235,11 +360,13 @@ mod tests {
             (640, 256, 5),
             (256, 6, 3),
             (64, 128, 1),
+            (17, 48, 6),
+            (5, 24, 5),
         ] {
             let l = layer(k, n, 1);
             let x = input(rows, k, 2);
             let want = reference(&l, &x, rows);
-            for isa in Isa::available() {
+            for &isa in Isa::available() {
                 let mut y = vec![f32::NAN; rows * n];
                 l.forward(isa, &x, rows, &mut y, false);
                 for (a, b) in y.iter().zip(&want) {
@@ -254,7 +381,7 @@ mod tests {
     fn the_fma_paths_agree_bit_for_bit_and_rows_do_not_depend_on_their_mates() {
         let l = layer(128, 300, 3);
         let x = input(11, 128, 4);
-        let isas: Vec<Isa> = Isa::available();
+        let isas = Isa::available();
         let mut full = vec![0f32; 11 * 300];
         l.forward(isas[0], &x, 11, &mut full, true);
         for isa in isas.iter().copied().filter(|i| *i != Isa::Portable) {
@@ -262,7 +389,7 @@ mod tests {
             l.forward(isa, &x, 11, &mut y, true);
             assert_eq!(y, full, "{isa:?} differs from {:?}", isas[0]);
         }
-        for isa in isas {
+        for &isa in isas {
             let mut all = vec![0f32; 11 * 300];
             l.forward(isa, &x, 11, &mut all, true);
             // Row 9 alone, and rows 5..11 (row 9 then sits in a different tile position).
@@ -278,7 +405,7 @@ mod tests {
     #[test]
     fn relu_clamps_negatives_and_keeps_nan() {
         let l = Dense::new(1, 3, vec![1.0, -1.0, 1.0], vec![0.0, 0.0, 0.0]);
-        for isa in Isa::available() {
+        for &isa in Isa::available() {
             let mut y = vec![0f32; 6];
             l.forward(isa, &[2.0, f32::NAN], 2, &mut y, true);
             assert_eq!(&y[..3], &[2.0, 0.0, 2.0]);
