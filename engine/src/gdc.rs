@@ -261,16 +261,24 @@ pub fn correct(
     Ok((current, true, params.max_iters))
 }
 
-/// Proposals tested side by side when one proposal per iteration is drawn.
+/// Proposals tested side by side when one proposal per iteration is drawn,
+/// once a candidate has stayed stuck for [`SEQUENTIAL_ITERATIONS`].
 const PROPOSAL_CHUNK: usize = 8;
+
+/// Iterations tested one by one before the chunks: most overlapping
+/// candidates free themselves within a few, and testing a chunk in parallel
+/// costs up to a chunk's work for one iteration's answer — worth it only for
+/// the stuck tail, when the other candidates are done and a core is idle.
+const SEQUENTIAL_ITERATIONS: usize = 16;
 
 /// [`correct`] with one proposal per iteration (the paper's GDC). Every
 /// iteration re-noises the prediction, never the previous proposal, so the
-/// proposals are drawn up front in the sequential order and tested in
-/// parallel chunks: the first free one (in iteration order) wins, exactly
-/// the pose and iteration count the one-by-one loop finds. A candidate that
-/// never frees itself — the latency tail — then costs a chunk's wall time per
-/// `PROPOSAL_CHUNK` iterations instead of one iteration's.
+/// proposals are drawn up front in the sequential order, tested one by one
+/// for the first [`SEQUENTIAL_ITERATIONS`], then in parallel chunks: the first
+/// free one (in iteration order) wins, exactly the pose and iteration count
+/// the one-by-one loop finds. A candidate that stays stuck — the latency
+/// tail — then costs a chunk's wall time per `PROPOSAL_CHUNK` iterations
+/// instead of one iteration's.
 fn correct_single(
     model: &MugModel,
     predicted: &Pose,
@@ -283,17 +291,25 @@ fn correct_single(
     let proposals: Vec<Result<Pose, ScheduleError>> = (0..params.max_iters)
         .map(|_| renoise.renoise_pose(predicted, params.t_c, rng))
         .collect();
-    for (c, chunk) in proposals.chunks(PROPOSAL_CHUNK).enumerate() {
+    let frees = |q: &Result<Pose, ScheduleError>| match q {
+        Ok(q) => !model.overlaps(q, rack, params.tolerance),
+        Err(_) => true,
+    };
+    let head = SEQUENTIAL_ITERATIONS.min(proposals.len());
+    for (i, q) in proposals[..head].iter().enumerate() {
         if deadline.is_some_and(|d| Instant::now() >= d) {
             return Err(GdcError::DeadlineExceeded);
         }
-        let first = chunk.par_iter().position_first(|q| match q {
-            Ok(q) => !model.overlaps(q, rack, params.tolerance),
-            Err(_) => true,
-        });
-        if let Some(i) = first {
-            let q = chunk[i].clone()?;
-            return Ok((q, false, c * PROPOSAL_CHUNK + i + 1));
+        if frees(q) {
+            return Ok((q.clone()?, false, i + 1));
+        }
+    }
+    for (c, chunk) in proposals[head..].chunks(PROPOSAL_CHUNK).enumerate() {
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Err(GdcError::DeadlineExceeded);
+        }
+        if let Some(i) = chunk.par_iter().position_first(frees) {
+            return Ok((chunk[i].clone()?, false, head + c * PROPOSAL_CHUNK + i + 1));
         }
     }
     let last = proposals.last().cloned().transpose()?.unwrap_or(*predicted);
@@ -635,7 +651,7 @@ mod tests {
                 assert_eq!((got.1, got.2), (want.1, want.2), "shift {shift:?}");
                 tested += 1;
                 stuck += want.1 as usize;
-                late += (want.2 > PROPOSAL_CHUNK) as usize;
+                late += (want.2 > SEQUENTIAL_ITERATIONS) as usize;
             }
         }
         assert!(

@@ -525,7 +525,7 @@ fn run_once(
     (rows, (ready_s, idle))
 }
 
-/// Median of the runs' values, and their min–max.
+/// Median of the runs' values (the upper one for an even count), and their min–max.
 fn spread(v: &[f64]) -> (f64, f64, f64) {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);

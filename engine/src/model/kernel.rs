@@ -303,7 +303,7 @@ fn dense_rows(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
         let mut acc = vec![0f32; n];
         for (kk, &xv) in xr.iter().enumerate() {
             for (a, &wv) in acc.iter_mut().zip(&l.w[kk * n..(kk + 1) * n]) {
-                *a = xv * wv + *a;
+                *a += xv * wv;
             }
         }
         for ((o, a), &bv) in yr.iter_mut().zip(&acc).zip(&l.b) {

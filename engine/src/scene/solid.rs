@@ -341,9 +341,9 @@ impl VoxelGrid {
         grid.columns = (0..dims[0] * dims[1])
             .map(|c| {
                 let (i, j) = (c % dims[0], c / dims[0]);
-                let occupied = (0..dims[2]).filter(|&k| grid.is_set([i, j, k]));
+                let mut occupied = (0..dims[2]).filter(|&k| grid.is_set([i, j, k]));
                 let lo = occupied.clone().next().map_or(u32::MAX, |k| k as u32);
-                let hi = occupied.last().map_or(0, |k| k as u32);
+                let hi = occupied.next_back().map_or(0, |k| k as u32);
                 (lo, hi)
             })
             .collect();
