@@ -627,7 +627,7 @@ mod tests {
                 let shift = Vec3::new(
                     rng.random_range(-0.004..0.004),
                     rng.random_range(-0.004..0.004),
-                    rng.random_range(0.0..0.012),
+                    rng.random_range(0.0..0.03),
                 );
                 let p = compose(&pose(Rot::IDENTITY, shift), &hung);
                 if !model.overlaps(&p, &rack, params.tolerance) {
@@ -651,12 +651,14 @@ mod tests {
                 assert_eq!((got.1, got.2), (want.1, want.2), "shift {shift:?}");
                 tested += 1;
                 stuck += want.1 as usize;
-                late += (want.2 > SEQUENTIAL_ITERATIONS) as usize;
+                late += (!want.1 && want.2 > SEQUENTIAL_ITERATIONS) as usize;
             }
         }
+        // Both paths ran: some candidates freed within the sequential head,
+        // some only in the parallel chunks or never.
         assert!(
-            tested >= 40 && late >= 3,
-            "{tested} overlapping, {late} freed after the first chunk, {stuck} stuck"
+            tested >= 40 && late >= 1 && stuck >= 1 && tested > late + stuck,
+            "{tested} overlapping, {late} freed in the chunks, {stuck} stuck"
         );
     }
 }
