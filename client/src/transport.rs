@@ -142,12 +142,7 @@ fn spin_window(recent_rtt_us: f64) -> Duration {
     if !(recent_rtt_us.is_finite() && recent_rtt_us <= SPIN_IF_RTT_BELOW.as_secs_f64() * 1e6) {
         return Duration::ZERO;
     }
-    let rtt = Duration::from_secs_f64(recent_rtt_us.max(0.0) / 1e6);
-    if rtt <= SPIN_IF_RTT_BELOW {
-        (rtt * 2).min(SPIN_IF_RTT_BELOW)
-    } else {
-        Duration::ZERO
-    }
+    (Duration::from_secs_f64(recent_rtt_us.max(0.0) / 1e6) * 2).min(SPIN_IF_RTT_BELOW)
 }
 
 /// A request buffer loaned from shared memory; write the cloud with

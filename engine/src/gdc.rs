@@ -295,22 +295,25 @@ fn correct_single(
         Ok(q) => !model.overlaps(q, rack, params.tolerance),
         Err(_) => true,
     };
-    let head = SEQUENTIAL_ITERATIONS.min(proposals.len());
-    for (i, q) in proposals[..head].iter().enumerate() {
+    let mut start = 0;
+    while start < proposals.len() {
         if deadline.is_some_and(|d| Instant::now() >= d) {
             return Err(GdcError::DeadlineExceeded);
         }
-        if frees(q) {
-            return Ok((q.clone()?, false, i + 1));
+        let width = if start < SEQUENTIAL_ITERATIONS {
+            1
+        } else {
+            PROPOSAL_CHUNK
+        };
+        let chunk = &proposals[start..(start + width).min(proposals.len())];
+        let first = match chunk {
+            [one] => frees(one).then_some(0),
+            _ => chunk.par_iter().position_first(frees),
+        };
+        if let Some(i) = first {
+            return Ok((chunk[i].clone()?, false, start + i + 1));
         }
-    }
-    for (c, chunk) in proposals[head..].chunks(PROPOSAL_CHUNK).enumerate() {
-        if deadline.is_some_and(|d| Instant::now() >= d) {
-            return Err(GdcError::DeadlineExceeded);
-        }
-        if let Some(i) = chunk.par_iter().position_first(frees) {
-            return Ok((chunk[i].clone()?, false, head + c * PROPOSAL_CHUNK + i + 1));
-        }
+        start += chunk.len();
     }
     let last = proposals.last().cloned().transpose()?.unwrap_or(*predicted);
     Ok((last, true, params.max_iters))

@@ -156,11 +156,11 @@ fn the_folded_step_matches_the_burn_network_on_the_shipped_weights() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
     let poses: Vec<f32> = (0..rows)
         .flat_map(|_| {
-            let p = s.scheduler.sample_prior(&mut rng).unwrap();
+            let p = s.scheduler().sample_prior(&mut rng).unwrap();
             lhgd_engine::model::state_features(&p)
         })
         .collect();
-    let ctx = Tensor::<1>::from_floats(req.context.as_slice(), &device)
+    let ctx = Tensor::<1>::from_floats(req.context(), &device)
         .reshape([1, 3, d])
         .expand([rows as i64, 3, d as i64]);
     let pose_t = Tensor::<1>::from_floats(poses.as_slice(), &device).reshape([rows, 9]);

@@ -77,7 +77,6 @@ struct Args {
 /// held-out mug, no mug named, the pose given.
 fn view_query(seed: u64, points: usize, k: usize) -> GoalQuery {
     use lhgd::dataset::samples::{CloudOptions, observe};
-    use lhgd_engine::geometry::pose_to_array;
     let mut q = mug_query(seed, points, k);
     let mug = lhgd_tests::clients::assets()
         .mug("mug_unseen_000")
@@ -91,7 +90,6 @@ fn view_query(seed: u64, points: usize, k: usize) -> GoalQuery {
     };
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed ^ 0x5eed);
     q.cloud = observe(mug, &mug_pose, &opts, &mut rng);
-    q.mug_pose = Some(pose_to_array(&mug_pose));
     q.known_mug = None;
     q
 }
@@ -229,14 +227,16 @@ struct Load<'a> {
     warmup: usize,
 }
 
+/// One configuration through worker processes, summarised as the row `label`.
 fn run_workers(
+    label: &str,
     transport: &str,
     target: &str,
     clients: usize,
     load: &Load,
     points: usize,
     k: usize,
-) -> (Vec<u64>, usize, f64) {
+) -> Row {
     let exe = std::env::current_exe().unwrap();
     let per_client = load.requests.div_ceil(clients);
     let children: Vec<_> = (0..clients)
@@ -271,7 +271,8 @@ fn run_workers(
         start = start.min(v["start_ns"].as_u64().unwrap());
         end = end.max(v["end_ns"].as_u64().unwrap());
     }
-    (all, errors, (end.saturating_sub(start)) as f64 / 1e9)
+    let span_s = end.saturating_sub(start) as f64 / 1e9;
+    summarise(label, points, k, clients, all, errors, span_s)
 }
 
 fn bench_daemon() -> PathBuf {
@@ -465,24 +466,20 @@ fn run_once(
     let ready_s = started.elapsed().as_secs_f64();
     let idle = idle_cpu_percent(d.pid(), Duration::from_secs(3));
     for &k in ks {
-        let (ns, e, span) = run_workers("iox", &d.service, 1, &mix, 1024, k);
-        rows.push(summarise("iceoryx2", 1024, k, 1, ns, e, span));
+        rows.push(run_workers("iceoryx2", "iox", &d.service, 1, &mix, 1024, k));
     }
-    let (ns, e, span) = run_workers("iox", &d.service, 1, &mix, big, k_main);
-    rows.push(summarise("iceoryx2", big, k_main, 1, ns, e, span));
-    let (ns, e, span) = run_workers("iox", &d.service, 1, &view, 1024, k_main);
-    rows.push(summarise(
+    rows.push(run_workers("iceoryx2", "iox", &d.service, 1, &mix, big, k_main));
+    rows.push(run_workers(
         "iceoryx2, one view, unknown mug",
+        "iox",
+        &d.service,
+        1,
+        &view,
         1024,
         k_main,
-        1,
-        ns,
-        e,
-        span,
     ));
     for &c in &clients[1..] {
-        let (ns, e, span) = run_workers("iox", &d.service, c, &mix, 1024, k_main);
-        rows.push(summarise("iceoryx2", 1024, k_main, c, ns, e, span));
+        rows.push(run_workers("iceoryx2", "iox", &d.service, c, &mix, 1024, k_main));
     }
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
@@ -490,8 +487,15 @@ fn run_once(
     eprintln!("iceoryx2 daemon, batching off …");
     let mut d = start_daemon(dir, "e2e-nobatch", &[("max_batch = 8", "max_batch = 1")], &[]);
     for &c in &clients[1..] {
-        let (ns, e, span) = run_workers("iox", &d.service, c, &mix, 1024, k_main);
-        rows.push(summarise("iceoryx2, batching off", 1024, k_main, c, ns, e, span));
+        rows.push(run_workers(
+            "iceoryx2, batching off",
+            "iox",
+            &d.service,
+            c,
+            &mix,
+            1024,
+            k_main,
+        ));
     }
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
@@ -499,8 +503,15 @@ fn run_once(
     eprintln!("IPC-only (fixed answers) …");
     let mut d = start_daemon(dir, "e2e-ipc", &[], &["--ipc-only"]);
     for pts in [1024, big] {
-        let (ns, e, span) = run_workers("iox", &d.service, 1, &ipc, pts, k_main);
-        rows.push(summarise("iceoryx2 IPC-only", pts, k_main, 1, ns, e, span));
+        rows.push(run_workers(
+            "iceoryx2 IPC-only",
+            "iox",
+            &d.service,
+            1,
+            &ipc,
+            pts,
+            k_main,
+        ));
     }
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
@@ -517,8 +528,7 @@ fn run_once(
         let sizes: Vec<usize> = if ipc_only { vec![1024, big] } else { vec![1024] };
         for pts in sizes {
             let load = if ipc_only { &ipc } else { &mix };
-            let (ns, e, span) = run_workers("uds", &sock_s, 1, load, pts, k_main);
-            rows.push(summarise(label, pts, k_main, 1, ns, e, span));
+            rows.push(run_workers(label, "uds", &sock_s, 1, load, pts, k_main));
         }
         drop(d);
     }

@@ -8,7 +8,8 @@
 //! - per request: the mug, rack and instruction tokens' layer norm, queries,
 //!   keys, values, their agent scores and their values pushed through `W_ka`
 //!   and `W_va·W_o` ([`TokenTable`]);
-//! - per step: the same for the timestep token (one row, shared by all rows);
+//! - per step index: the same for the timestep token (one row, shared by all
+//!   rows; the sampler builds one table per step of its schedule at load);
 //! - per candidate and step: the pose MLP, one projection of the pose token
 //!   (128 → 3·128 + agents), the 4 × 5 attention mixing, the token MLP and the head.
 //!
@@ -111,6 +112,13 @@ pub struct TokenTable {
     scores: Vec<f32>,
     ka: Vec<f32>,
     vo: Vec<f32>,
+}
+
+impl TokenTable {
+    /// The constant tokens themselves, `count × d` row-major.
+    pub fn tokens(&self) -> &[f32] {
+        &self.x
+    }
 }
 
 /// The folded network, ready for [`InferenceNet::step`].

@@ -6,13 +6,14 @@
 //! amortises its per-op cost, and the diffusion must give every row the same
 //! bits whatever its batch mates. Here every output element is one sequential
 //! fused multiply-add chain over the input index, starting at 0, then the bias:
-//! the same arithmetic for a row alone, in a tile of four, or in the column
-//! tail, so a row's result never depends on the other rows (tested below, and
-//! end to end by `tests/tests/isolation.rs`).
+//! the same arithmetic for a row alone or in any position of a register tile,
+//! so a row's result never depends on the other rows (tested below, and end to
+//! end by `tests/tests/isolation.rs`).
 //!
 //! The binary is built for baseline x86-64 (no `target-cpu`); the wide paths
 //! are `#[target_feature]` functions entered only after `is_x86_feature_detected!`
-//! says the CPU has them. That call is the module's one use of `unsafe`.
+//! says the CPU has them. Entering them, and their unaligned vector loads and
+//! stores, are the module's only uses of `unsafe`.
 #![allow(unsafe_code)]
 
 /// Which code path [`Dense::forward`] runs. Results are bit-identical between
@@ -42,16 +43,12 @@ impl Isa {
             let mut v = Vec::new();
             #[cfg(target_arch = "x86_64")]
             {
-                let has = |f: &str| match f {
-                    "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
-                    "avx512vl" => std::arch::is_x86_feature_detected!("avx512vl"),
-                    "avx2" => std::arch::is_x86_feature_detected!("avx2"),
-                    _ => std::arch::is_x86_feature_detected!("fma"),
-                };
-                if ["avx512f", "avx512vl", "avx2", "fma"].iter().all(|f| has(f)) {
+                use std::arch::is_x86_feature_detected as has;
+                let avx2_fma = has!("avx2") && has!("fma");
+                if avx2_fma && has!("avx512f") && has!("avx512vl") {
                     v.push(Isa::Avx512);
                 }
-                if has("avx2") && has("fma") {
+                if avx2_fma {
                     v.push(Isa::Avx2Fma);
                 }
             }
@@ -200,99 +197,86 @@ fn tiles(l: &Dense, x: &[f32], y: &mut [f32], mr: usize, mut tile: impl FnMut(us
 /// The register tiles: `M` rows × one packed panel (two vectors) held in
 /// registers over the whole input index. Padded columns are computed and
 /// dropped, so every real element is the same fused chain as `mul_add` in a loop.
+/// Both widths come from one template, so the two paths cannot drift apart.
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::Dense;
     use std::arch::x86_64::*;
 
-    #[inline]
-    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-    pub(super) fn panel512<const M: usize>(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
-        const W: usize = 32;
-        let (k, n, p) = (l.k, l.n, &l.panels32);
-        assert!(x.len() == M * k && y.len() == M * n && p.w.len() == n.div_ceil(W) * k * W);
-        let zero = _mm512_setzero_ps();
-        for panel in 0..n.div_ceil(W) {
-            let base = p.w[panel * k * W..(panel + 1) * k * W].as_ptr();
-            let mut acc = [[zero; 2]; M];
-            for kk in 0..k {
-                // SAFETY: kk < k: both 16-float loads lie inside this panel's k × 32 block.
-                let (w0, w1) = unsafe {
-                    (
-                        _mm512_loadu_ps(base.add(kk * W)),
-                        _mm512_loadu_ps(base.add(kk * W + 16)),
-                    )
-                };
-                for (r, a) in acc.iter_mut().enumerate() {
-                    // SAFETY: r < M and kk < k, inside `x` (asserted M × k).
-                    let xv = _mm512_set1_ps(unsafe { *x.as_ptr().add(r * k + kk) });
-                    a[0] = _mm512_fmadd_ps(xv, w0, a[0]);
-                    a[1] = _mm512_fmadd_ps(xv, w1, a[1]);
-                }
-            }
-            let bias = &p.b[panel * W..(panel + 1) * W];
-            let cols = W.min(n - panel * W);
-            for (r, a) in acc.iter().enumerate() {
-                let mut out = [0f32; W];
-                for (h, v) in a.iter().enumerate() {
-                    // SAFETY: 16 floats at 16·h lie inside `bias` and `out` (both 32 long).
-                    unsafe {
-                        let mut v = _mm512_add_ps(*v, _mm512_loadu_ps(bias.as_ptr().add(16 * h)));
-                        if relu {
-                            // max(0, v) returns v when v is NaN (its second operand).
-                            v = _mm512_max_ps(zero, v);
+    macro_rules! panel_kernel {
+        (
+            $name:ident, $features:literal, $panels:ident, $lanes:literal,
+            $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $max:ident, $store:ident
+        ) => {
+            #[inline]
+            #[target_feature(enable = $features)]
+            pub(super) fn $name<const M: usize>(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
+                // A panel is two vectors wide.
+                const W: usize = 2 * $lanes;
+                let (k, n, p) = (l.k, l.n, &l.$panels);
+                assert!(x.len() == M * k && y.len() == M * n && p.w.len() == n.div_ceil(W) * k * W);
+                let zero = $zero();
+                for panel in 0..n.div_ceil(W) {
+                    let base = p.w[panel * k * W..(panel + 1) * k * W].as_ptr();
+                    let mut acc = [[zero; 2]; M];
+                    for kk in 0..k {
+                        // SAFETY: kk < k: both vector loads lie inside this panel's k × W block.
+                        let (w0, w1) = unsafe { ($load(base.add(kk * W)), $load(base.add(kk * W + $lanes))) };
+                        for (r, a) in acc.iter_mut().enumerate() {
+                            // SAFETY: r < M and kk < k, inside `x` (asserted M × k).
+                            let xv = $set1(unsafe { *x.as_ptr().add(r * k + kk) });
+                            a[0] = $fmadd(xv, w0, a[0]);
+                            a[1] = $fmadd(xv, w1, a[1]);
                         }
-                        _mm512_storeu_ps(out.as_mut_ptr().add(16 * h), v);
+                    }
+                    let bias = &p.b[panel * W..(panel + 1) * W];
+                    let cols = W.min(n - panel * W);
+                    for (r, a) in acc.iter().enumerate() {
+                        let mut out = [0f32; W];
+                        for (h, v) in a.iter().enumerate() {
+                            // SAFETY: one vector at lanes·h lies inside `bias` and `out` (both W long).
+                            unsafe {
+                                let mut v = $add(*v, $load(bias.as_ptr().add($lanes * h)));
+                                if relu {
+                                    // max(0, v) returns v when v is NaN (its second operand).
+                                    v = $max(zero, v);
+                                }
+                                $store(out.as_mut_ptr().add($lanes * h), v);
+                            }
+                        }
+                        y[r * n + panel * W..r * n + panel * W + cols].copy_from_slice(&out[..cols]);
                     }
                 }
-                y[r * n + panel * W..r * n + panel * W + cols].copy_from_slice(&out[..cols]);
             }
-        }
+        };
     }
 
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn panel256<const M: usize>(l: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
-        const W: usize = 16;
-        let (k, n, p) = (l.k, l.n, &l.panels16);
-        assert!(x.len() == M * k && y.len() == M * n && p.w.len() == n.div_ceil(W) * k * W);
-        let zero = _mm256_setzero_ps();
-        for panel in 0..n.div_ceil(W) {
-            let base = p.w[panel * k * W..(panel + 1) * k * W].as_ptr();
-            let mut acc = [[zero; 2]; M];
-            for kk in 0..k {
-                // SAFETY: kk < k: both 8-float loads lie inside this panel's k × 16 block.
-                let (w0, w1) = unsafe {
-                    (
-                        _mm256_loadu_ps(base.add(kk * W)),
-                        _mm256_loadu_ps(base.add(kk * W + 8)),
-                    )
-                };
-                for (r, a) in acc.iter_mut().enumerate() {
-                    // SAFETY: r < M and kk < k, inside `x` (asserted M × k).
-                    let xv = _mm256_set1_ps(unsafe { *x.as_ptr().add(r * k + kk) });
-                    a[0] = _mm256_fmadd_ps(xv, w0, a[0]);
-                    a[1] = _mm256_fmadd_ps(xv, w1, a[1]);
-                }
-            }
-            let bias = &p.b[panel * W..(panel + 1) * W];
-            let cols = W.min(n - panel * W);
-            for (r, a) in acc.iter().enumerate() {
-                let mut out = [0f32; W];
-                for (h, v) in a.iter().enumerate() {
-                    // SAFETY: 8 floats at 8·h lie inside `bias` and `out` (both 16 long).
-                    unsafe {
-                        let mut v = _mm256_add_ps(*v, _mm256_loadu_ps(bias.as_ptr().add(8 * h)));
-                        if relu {
-                            v = _mm256_max_ps(zero, v);
-                        }
-                        _mm256_storeu_ps(out.as_mut_ptr().add(8 * h), v);
-                    }
-                }
-                y[r * n + panel * W..r * n + panel * W + cols].copy_from_slice(&out[..cols]);
-            }
-        }
-    }
+    panel_kernel!(
+        panel512,
+        "avx512f,avx512vl,avx2,fma",
+        panels32,
+        16,
+        _mm512_setzero_ps,
+        _mm512_loadu_ps,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        _mm512_add_ps,
+        _mm512_max_ps,
+        _mm512_storeu_ps
+    );
+    panel_kernel!(
+        panel256,
+        "avx2,fma",
+        panels16,
+        8,
+        _mm256_setzero_ps,
+        _mm256_loadu_ps,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        _mm256_add_ps,
+        _mm256_max_ps,
+        _mm256_storeu_ps
+    );
 }
 
 /// The portable path: a plain multiply-add chain per element (no FMA: the

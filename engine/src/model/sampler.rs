@@ -25,9 +25,7 @@ use crate::schedule::{HybridScheduler, Noise};
 /// One request, ready to sample: its three context tokens and candidate count.
 #[derive(Debug, Clone)]
 pub struct Prepared {
-    /// `[3 × d]`, row-major: mug, rack, language tokens.
-    pub context: Vec<f32>,
-    /// What the attention needs of those tokens, computed once.
+    /// What the attention needs of the mug, rack and language tokens, computed once.
     tokens: TokenTable,
     pub candidates: usize,
     /// Seed of this request's sampling streams (one stream per candidate).
@@ -35,6 +33,11 @@ pub struct Prepared {
 }
 
 impl Prepared {
+    /// The three context tokens, `[3 × d]` row-major: mug, rack, language.
+    pub fn context(&self) -> &[f32] {
+        self.tokens.tokens()
+    }
+
     /// The folded form of [`Prepared::context`] that the step reads.
     pub fn tokens(&self) -> &TokenTable {
         &self.tokens
@@ -49,7 +52,12 @@ pub struct Sampler {
     pub model: Denoiser,
     /// The folded step the reverse diffusion runs.
     pub fast: InferenceNet,
-    pub scheduler: HybridScheduler,
+    scheduler: HybridScheduler,
+    /// The timestep token's table for each reverse step of `scheduler`
+    /// (a function of the step index and the weights only: built at load).
+    time_tables: Vec<TokenTable>,
+    /// The same at t = 0, the regression baseline's one evaluation.
+    time_zero: TokenTable,
     device: Device,
     rack_tokens: HashMap<String, Vec<f32>>,
 }
@@ -67,11 +75,20 @@ impl Sampler {
     ) -> Result<Sampler, ModelError> {
         let scheduler = HybridScheduler::new(config.scheduler.clone())?;
         let fast = InferenceNet::new(&model);
+        let t_max = scheduler.schedule().len() as f32;
+        let time_tables = scheduler
+            .timesteps()
+            .iter()
+            .map(|&t| fast.time_table(t as f32 / t_max))
+            .collect();
+        let time_zero = fast.time_table(0.0);
         let mut s = Sampler {
             config,
             model,
             fast,
             scheduler,
+            time_tables,
+            time_zero,
             device: device.clone(),
             rack_tokens: HashMap::new(),
         };
@@ -93,6 +110,11 @@ impl Sampler {
         let token = self.model.rack_token(cloud_tensor(&[cloud], &self.device));
         let token = token.into_data().try_to_vec::<f32>().expect("f32 rack token");
         self.rack_tokens.insert(rack.meta.id.clone(), token);
+    }
+
+    /// The reverse-diffusion scheduler (fixed at load: the time tables follow it).
+    pub fn scheduler(&self) -> &HybridScheduler {
+        &self.scheduler
     }
 
     pub fn device(&self) -> &Device {
@@ -149,7 +171,6 @@ impl Sampler {
         }
         Ok(Prepared {
             tokens: self.fast.token_table(&context),
-            context,
             candidates,
             seed,
         })
@@ -173,9 +194,9 @@ impl Sampler {
             return Ok(requests.iter().map(|_| Ok(Vec::new())).collect());
         }
         // One chain of rows per thread, joined once per batch (not per step);
-        // whole tiles of the dense kernel where possible.
+        // whole tiles of the dense kernel (8 rows for AVX-512, 4 for AVX2) where possible.
         let chains = rayon::current_num_threads().max(1);
-        let chunk = rows.len().div_ceil(chains).next_multiple_of(4);
+        let chunk = rows.len().div_ceil(chains).next_multiple_of(8);
         let results: Vec<Vec<Result<Pose, ModelError>>> = rows
             .par_chunks(chunk)
             .map(|chain| match self.config.kind {
@@ -237,13 +258,10 @@ impl Sampler {
         let contexts: Vec<&TokenTable> = chain.iter().map(|&(i, _)| &requests[i].tokens).collect();
         let (mut features, mut out, mut scratch) =
             (Vec::new(), vec![0f32; chain.len() * 6], Scratch::default());
-        let t_max = self.scheduler.schedule().len() as f32;
-        for (step, &t) in self.scheduler.timesteps().iter().enumerate() {
-            let time = self.fast.time_table(t as f32 / t_max);
+        for (step, time) in self.time_tables.iter().enumerate() {
             features.clear();
             features.extend(x.iter().flat_map(state_features));
-            self.fast
-                .step(&contexts, &features, &time, &mut out, &mut scratch);
+            self.fast.step(&contexts, &features, time, &mut out, &mut scratch);
             for (k, o) in Self::outputs(&out).iter().enumerate() {
                 if failed[k].is_some() {
                     continue;
@@ -275,7 +293,7 @@ impl Sampler {
         self.fast.step(
             &contexts,
             &zeros,
-            &self.fast.time_table(0.0),
+            &self.time_zero,
             &mut out,
             &mut Scratch::default(),
         );
