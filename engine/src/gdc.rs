@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::completion::CompletedMug;
-use crate::geometry::{Pose, Real, Vec3};
+use crate::geometry::{Pose, Real, Vec3, compose};
 use crate::scene::solid::Solid;
 use crate::scene::{Mug, Rack};
 use crate::schedule::ScheduleError;
@@ -95,9 +95,13 @@ impl MugModel {
     /// An unknown mug from its cloud in the mug frame, grown by `margin` (m)
     /// for sensor noise; `None` when too few points survive outlier rejection.
     pub fn completed(cloud: &[Vec3], margin: Real) -> Option<MugModel> {
-        let mug = CompletedMug::from_cloud(cloud, margin)?;
+        Some(Self::of_completed(CompletedMug::from_cloud(cloud, margin)?))
+    }
+
+    /// GDC's model of an already completed unknown mug.
+    pub fn of_completed(mug: CompletedMug) -> MugModel {
         let samples = mug.layer_samples(MUG_SAMPLE_CELL, COMPLETED_LAYER);
-        Some(MugModel::Completed { mug, samples })
+        MugModel::Completed { mug, samples }
     }
 
     /// Volume each sample stands for (m³).
@@ -118,8 +122,8 @@ impl MugModel {
     /// frame), stopping once one exceeds `stop`; chunks of samples whose
     /// bounding sphere misses the mug's box are skipped.
     fn completed_depth(mug: &CompletedMug, p: &Pose, rack: &Rack, stop: Real) -> Real {
-        let (lo, hi) = mug.bounds();
-        let to_mug = p.inverse();
+        let (lo, hi) = mug.local_bounds();
+        let to_mug = compose(&mug.to_local(), &p.inverse());
         let mut deepest: Real = 0.0;
         for chunk in &rack.surface {
             let c = to_mug.transform_point(chunk.centre);
@@ -128,7 +132,7 @@ impl MugModel {
                 continue;
             }
             for s in &chunk.points {
-                let d = mug.depth(to_mug.transform_point(*s));
+                let d = mug.depth_local(to_mug.transform_point(*s));
                 if d > deepest {
                     deepest = d;
                     if deepest > stop {

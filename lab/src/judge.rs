@@ -227,6 +227,22 @@ mod tests {
     }
 
     #[test]
+    fn a_cloud_shows_the_handle_only_when_points_lie_on_its_tube() {
+        let lib = lib();
+        for id in ["mug_train_000", "mug_unseen_003", "mug_ood_001"] {
+            let mug = lib.mug(id).unwrap();
+            let cloud = mug.sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(4));
+            assert!(
+                handle_seen(mug, &cloud),
+                "{id}: the whole surface shows the handle"
+            );
+            // The half of the mug away from the handle (+x) shows none of it.
+            let back: Vec<Vec3> = cloud.iter().copied().filter(|p| p.x < 0.0).collect();
+            assert!(!handle_seen(mug, &back), "{id}: the back half shows no handle");
+        }
+    }
+
+    #[test]
     fn a_hung_mug_is_free_and_a_mug_pushed_onto_the_rod_is_not() {
         let lib = lib();
         let rack = lib.rack("rack_height").unwrap();
@@ -249,4 +265,39 @@ mod tests {
             assert!(d > 1e-3, "{id}: sunk pose penetrates only {d} m");
         }
     }
+}
+
+/// Points of a view that must lie on the handle's free part for the view to
+/// count as showing the handle.
+const HANDLE_SEEN_POINTS: usize = 10;
+
+/// Whether a cloud (mug frame) shows the mug's handle: at least
+/// [`HANDLE_SEEN_POINTS`] of its points lie within the tube's radius + 2 mm of
+/// the free part of the handle's centreline (the outer 60 % of its reach from
+/// the body, away from where it joins the wall). From the true geometry, not
+/// the solver's: the evaluation splits its verdicts by it. A mug without a
+/// handle loop or parameters never shows one.
+pub fn handle_seen(mug: &Mug, cloud: &[Vec3]) -> bool {
+    let (Some(handle), Some(params)) = (&mug.handle, &mug.meta.params) else {
+        return false;
+    };
+    let radial = |p: &Vec3| p.x.hypot(p.y);
+    let (lo, hi) = handle
+        .points
+        .iter()
+        .map(radial)
+        .fold((Real::INFINITY, 0.0 as Real), |(a, b), r| (a.min(r), b.max(r)));
+    let free: Vec<Vec3> = handle
+        .points
+        .iter()
+        .copied()
+        .filter(|p| radial(p) >= lo + 0.4 * (hi - lo))
+        .collect();
+    let reach = params.handle_radius + 0.002;
+    cloud
+        .iter()
+        .filter(|p| free.iter().any(|c| c.distance(**p) <= reach))
+        .take(HANDLE_SEEN_POINTS)
+        .count()
+        >= HANDLE_SEEN_POINTS
 }

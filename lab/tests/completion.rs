@@ -150,3 +150,126 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
     assert!(rate(new.deep) >= rate(old.deep) + 0.1, "{table}");
     assert!(rate(new.free) >= 0.75, "{table}");
 }
+
+/// The frame a user gives is never exact: perturbed by 5°/5 mm, or estimated
+/// from the same cloud by the daemon. The model is built in a frame refitted
+/// from the points (`completion::refit`); the frame it was given is measured
+/// beside it. Each pose is judged on the true mesh; the model is asked about
+/// the same real placement (the given frame sits at `pose ∘ E` when the mug
+/// sits at `pose`, E = the given frame in the true one).
+#[test]
+fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
+    use lhgd_engine::completion::CompletedMug;
+    use lhgd_engine::estimate::estimate_mug_pose;
+    let lib = AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap();
+    let racks: Vec<(&Rack, MeshSolid)> = lib.racks.iter().map(|r| (r, MeshSolid::of_rack(r))).collect();
+    let opts = CloudOptions {
+        points: 1024,
+        noise_std: 0.001,
+        single_view: 1.0,
+        outliers: 0.01,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    // [frame kind][refit?]
+    let mut counts: [[Counts; 2]; 3] = Default::default();
+    let mut hidden = [0usize; 2];
+    let mut refused = 0;
+    for mug in lib
+        .split(MugSplit::Unseen)
+        .chain(lib.split(MugSplit::OutOfFamily))
+    {
+        let judge = MeshSolid::of_mug(mug);
+        for (rack, rack_judge) in &racks {
+            let cloud: Vec<Vec3> = observe(mug, &Pose::IDENTITY, &opts, &mut rng)
+                .into_iter()
+                .map(Vec3::from)
+                .collect();
+            let axis = random_unit_vector(&mut rng);
+            let off = pose(
+                so3_exp(axis * 5f32.to_radians()),
+                random_unit_vector(&mut rng) * 0.005,
+            );
+            let estimated = estimate_mug_pose(&cloud).ok();
+            refused += usize::from(estimated.is_none());
+            let frames = [Some(Pose::IDENTITY), Some(off), estimated];
+            let models: Vec<Option<[MugModel; 2]>> = frames
+                .iter()
+                .map(|f| {
+                    let f = (*f)?;
+                    let local: Vec<Vec3> = cloud.iter().map(|p| f.inverse_transform_point(*p)).collect();
+                    let refit = CompletedMug::from_cloud(&local, 0.0)?;
+                    let given = CompletedMug::from_cloud_in_given_frame(&local, 0.0)?;
+                    Some([MugModel::of_completed(given), MugModel::of_completed(refit)])
+                })
+                .collect();
+            if let Some(Some([m, _])) = models.first()
+                && let MugModel::Completed { mug: c, .. } = m
+            {
+                hidden[usize::from(c.has_handle())] += 1;
+            }
+            for _ in 0..4 {
+                let hook = rng.random_range(0..rack.hooks.len());
+                let side = if rng.random_bool(0.5) {
+                    HangSide::Left
+                } else {
+                    HangSide::Right
+                };
+                let hung = hang_pose(mug, rack, hook, side, rng.random_range(0.35..0.9)).unwrap();
+                let opening = hung.transform_point(mug.opening_centre().unwrap());
+                let tilt = so3_exp(random_unit_vector(&mut rng) * rng.random_range(0.0..20f32.to_radians()));
+                let shift = random_unit_vector(&mut rng) * 0.010 * rng.random::<Real>().cbrt();
+                let about = compose(&pose(tilt, opening + shift - tilt * opening), &hung);
+                let deep = penetration(&judge, &about, rack_judge, &Pose::IDENTITY);
+                let truth = if deep > 0.0 {
+                    deep
+                } else if clear_by(&judge, &about, rack_judge, &Pose::IDENTITY, BAND) {
+                    -2.0 * BAND
+                } else {
+                    0.0
+                };
+                for (kind, (f, m)) in frames.iter().zip(&models).enumerate() {
+                    let (Some(f), Some(m)) = (f, m) else { continue };
+                    for (r, model) in m.iter().enumerate() {
+                        counts[kind][r].add(truth, model.overlaps(&compose(&about, f), rack, 0.0005));
+                    }
+                }
+            }
+        }
+    }
+    let names = [
+        "frame exact",
+        "frame off by 5°/5 mm",
+        "frame estimated from the cloud",
+    ];
+    let mut table = vec![
+        format!(
+            "one view + 1 mm noise + 1 % flying pixels; handle seen in {} of {} views; estimator refused {refused}",
+            hidden[1],
+            hidden[0] + hidden[1]
+        ),
+        "| frame | model | deeper than 1 mm: flagged | clear by ≥ 1 mm: kept free | within 1 mm of contact |"
+            .into(),
+        "|---|---|---|---|---|".into(),
+    ];
+    for (kind, c) in counts.iter().enumerate() {
+        table.push(c[0].row(&format!("{} | built in the given frame", names[kind])));
+        table.push(c[1].row(&format!("{} | refitted frame", names[kind])));
+    }
+    let table = table.join("\n");
+    println!("{table}");
+    let rate = |(a, b): (usize, usize)| a as f64 / b.max(1) as f64;
+    for c in &counts {
+        assert!(
+            c[1].deep.1 >= 40 && c[1].free.1 >= 40,
+            "too few poses of a kind\n{table}"
+        );
+    }
+    // The refit may cost an exact frame a little, and must keep free much of
+    // what an off frame's fattened body blocks (bounds hold what it reaches
+    // — about −2 and +22 points — so a regression fails).
+    let (exact, off) = (&counts[0], &counts[1]);
+    assert!(rate(exact[1].deep) >= rate(exact[0].deep) - 0.04, "{table}");
+    assert!(rate(exact[1].free) >= rate(exact[0].free) - 0.04, "{table}");
+    assert!(rate(off[1].free) >= rate(off[0].free) + 0.15, "{table}");
+    assert!(rate(off[1].deep) >= 0.78, "{table}");
+}

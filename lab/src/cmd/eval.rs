@@ -181,6 +181,8 @@ struct Outcome {
     /// [`CONTACT_BAND`], 0 when closer; flagged).
     flag_raw: Option<(f64, bool)>,
     flag_top: Option<(f64, bool)>,
+    /// Whether the cloud showed the handle ([`crate::judge::handle_seen`]).
+    handle_seen: bool,
 }
 
 /// Poses within this distance of contact (m) count apart in the collision
@@ -259,6 +261,11 @@ struct Row {
     modes: BTreeMap<String, usize>,
     flag_raw: Confusion,
     flag_top: Confusion,
+    /// Fraction of trials whose cloud showed the handle, and SR_total among
+    /// those that did and those that did not (NaN when none).
+    handle_seen: f64,
+    sr_seen: f64,
+    sr_hidden: f64,
 }
 
 fn summarise(label: &str, o: &[Outcome]) -> Row {
@@ -300,7 +307,19 @@ fn summarise(label: &str, o: &[Outcome]) -> Row {
         modes,
         flag_raw: Confusion::of(o.iter().filter_map(|x| x.flag_raw)),
         flag_top: Confusion::of(o.iter().filter_map(|x| x.flag_top)),
+        handle_seen: frac(&|x| x.handle_seen),
+        sr_seen: rate_among(o, true),
+        sr_hidden: rate_among(o, false),
     }
+}
+
+/// SR_total among the trials whose cloud did (`seen`) or did not show the handle.
+fn rate_among(o: &[Outcome], seen: bool) -> f64 {
+    let of: Vec<&Outcome> = o.iter().filter(|x| x.handle_seen == seen).collect();
+    if of.is_empty() {
+        return f64::NAN;
+    }
+    of.iter().filter(|x| x.total).count() as f64 / of.len() as f64
 }
 
 fn row_json(r: &Row) -> Value {
@@ -308,7 +327,8 @@ fn row_json(r: &Row) -> Value {
            "top1_raw": r.nt_top, "sr_total": r.sr_total, "sr_total_wilson95": [r.ci.0, r.ci.1],
            "drop_test": r.drop, "settle_mm": r.settle_mm, "right_hook": r.right_hook, "t_avg": r.t_avg,
            "eps_r_deg": r.eps_r, "eps_t_m": r.eps_t, "rejected": r.rejected, "latency_ms": r.ms,
-           "top1_modes": r.modes,
+           "top1_modes": r.modes, "handle_seen": r.handle_seen,
+           "sr_total_handle_seen": r.sr_seen, "sr_total_handle_hidden": r.sr_hidden,
            "collision_flags": {
                "one_raw_sample": {"deep_flagged": r.flag_raw.deep.0, "deep": r.flag_raw.deep.1,
                                   "clear_kept_free": r.flag_raw.clear.0, "clear": r.flag_raw.clear.1},
@@ -434,6 +454,13 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         .into_iter()
         .map(Vec3::from_array)
         .collect();
+    let handle_seen = crate::judge::handle_seen(
+        mug,
+        &cloud
+            .iter()
+            .map(|p| true_pose.inverse_transform_point(*p))
+            .collect::<Vec<_>>(),
+    );
     let given = match t.setting.given {
         Given::True => Some(true_pose),
         Given::Perturbed => {
@@ -468,6 +495,7 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
             combo,
             rejected: true,
             ms,
+            handle_seen,
             ..Outcome::default()
         };
     };
@@ -475,10 +503,9 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
     let robot = |c: &Candidate| compose(&c.delta, &true_pose);
     let threads =
         |g: &Pose| (0..rack.hooks.len()).find(|&h| hook_through_handle(mug, g, rack, h, &rack_pose));
-    let judge = |g: &Pose| {
-        threads(g).is_some_and(|h| t.hook.is_none_or(|want| want == h))
-            && penetration(mug_solid, g, rack_solid, &rack_pose) <= OVERLAP_TOL
-    };
+    let on_named_hook = |g: &Pose| threads(g).is_some_and(|h| t.hook.is_none_or(|want| want == h));
+    let judge =
+        |g: &Pose| on_named_hook(g) && penetration(mug_solid, g, rack_solid, &rack_pose) <= OVERLAP_TOL;
     let best = full.candidates[0];
     let placed = robot(&best);
     let hooks: Vec<usize> = match t.hook {
@@ -489,9 +516,9 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
     let (eps_r, eps_t) = demos
         .error(&t.mug, &t.rack, &hooks, &in_rack)
         .unwrap_or((f64::NAN, f64::NAN));
-    // The collision model's verdict against the judge's (signed: depth, or −gap).
-    let signed = |g: &Pose| {
-        let d = penetration(mug_solid, g, rack_solid, &rack_pose) as f64;
+    // The collision model's verdict against the judge's (signed: depth, or
+    // −gap), from the pose's penetration.
+    let signed_from = |g: &Pose, d: f64| {
         if d > 0.0 {
             d
         } else if clear_by(mug_solid, g, rack_solid, &rack_pose, CONTACT_BAND as f32) {
@@ -500,8 +527,11 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
             0.0
         }
     };
+    let signed = |g: &Pose| signed_from(g, penetration(mug_solid, g, rack_solid, &rack_pose) as f64);
+    // The top answer's penetration, once: for its verdict and its flag.
+    let top_depth = penetration(mug_solid, &placed, rack_solid, &rack_pose);
     let flag_raw = raw.candidates.get(one).map(|c| (signed(&robot(c)), c.overlap));
-    let flag_top = Some((signed(&placed), best.overlap));
+    let flag_top = Some((signed_from(&placed, top_depth as f64), best.overlap));
     let d = drop_test(mug, &placed, rack, &rack_pose);
     let drop = d.hangs && t.hook.is_none_or(|h| d.hook == Some(h));
     Outcome {
@@ -509,7 +539,7 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         rejected: false,
         nt_one: raw.candidates.get(one).is_some_and(|c| judge(&robot(c))),
         nt_top: judge(&robot(&raw.candidates[0])),
-        total: judge(&placed),
+        total: on_named_hook(&placed) && top_depth <= OVERLAP_TOL,
         drop,
         settle: d
             .hangs
@@ -522,6 +552,7 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         ms,
         flag_raw,
         flag_top,
+        handle_seen,
     }
 }
 
@@ -595,6 +626,11 @@ fn run_trials(
 
 fn pct(v: f64) -> String {
     format!("{:.1} %", v * 100.0)
+}
+
+/// [`pct`], or a dash for a rate over no trials.
+fn pct_or_dash(v: f64) -> String {
+    if v.is_finite() { pct(v) } else { "–".into() }
 }
 
 /// SR_total with its Wilson 95 % interval over combinations.
@@ -744,7 +780,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             (s(Cloud::Full, Given::True, true), false),
         ];
         let mut js = Vec::new();
-        body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
+        body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples; *handle in view* = the trials whose cloud shows the handle (≥ 10 points on the free part of its tube, from the true geometry: `judge::handle_seen`), and SR_total among those and among the others — a camera behind the mug shows no handle to thread. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
         for (split, mugs) in [("unseen instances", &unseen), ("out-of-family mugs", &ood)] {
             let mut rows = Vec::new();
             let mut flag_rows = Vec::new();
@@ -779,6 +815,8 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                         "–".into()
                     },
                     pct(r.rejected),
+                    pct(r.handle_seen),
+                    format!("{} / {}", pct_or_dash(r.sr_seen), pct_or_dash(r.sr_hidden)),
                     format!("{:.0}", r.ms),
                 ]);
                 flag_rows.push(vec![
@@ -807,6 +845,8 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                     "top-1 raw",
                     "T_avg",
                     "refused",
+                    "handle in view",
+                    "SR_total: handle seen / hidden",
                     "ms per plan",
                 ],
                 &rows,

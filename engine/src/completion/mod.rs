@@ -22,6 +22,10 @@
 //!   they give no side: a front view sees the loop's outer face), and the
 //!   footprint is the union of disks of radius ρ around those centreline points.
 //!
+//! The frame it is given is never exact (estimated from the same cloud, or
+//! measured by the user's perception), so the body's axis is first refitted
+//! to the wall's points ([`refit`]) and the model built about it.
+//!
 //! Flying pixels (isolated points far off the surface) would put a tube across
 //! the opening, so a point counts only with [`MIN_NEIGHBOURS`] others within
 //! [`NEIGHBOUR_RADIUS`] (twice the cloud's spacing when it is sparser). `margin` grows every part of the model to cover sensor
@@ -34,7 +38,9 @@
 
 use std::collections::HashMap;
 
-use crate::geometry::{Real, Vec3};
+use crate::geometry::{Pose, Real, Vec3};
+
+mod refit;
 
 /// Height bins of the body profile (m).
 const BIN: Real = 0.004;
@@ -58,6 +64,9 @@ const TUBE_QUANTILE: Real = 0.9;
 /// The sensor noise the handle's centreline placement allows for (m): about
 /// 1.5 σ of a 1 mm depth camera.
 const NOISE_ALLOWANCE: Real = 0.0015;
+/// Wall points for the axis refit lie this high above the bottom (m): below
+/// it, the bottom's rounded edge is no wall.
+const WALL_ABOVE: Real = 0.006;
 /// Thinnest and thickest tube half-width accepted from the points (m).
 const RHO_RANGE: (Real, Real) = (0.002, 0.012);
 
@@ -90,6 +99,9 @@ impl HandleSlab {
 /// An unknown mug completed from its observed cloud (mug frame).
 #[derive(Debug, Clone)]
 pub struct CompletedMug {
+    /// From the given mug frame into the one the model is built in: the
+    /// body axis refitted onto +z ([`refit`]).
+    to_local: Pose,
     /// Outer radius (margin included) of each [`BIN`]-high slice from z = 0.
     radius: Vec<Real>,
     /// Rim height, margin included.
@@ -107,20 +119,33 @@ pub struct CompletedMug {
 /// [`NEIGHBOUR_RADIUS`] — or, when that would drop more than a tenth of a
 /// sparse cloud (1024 points over a mug's whole surface lie about 7 mm
 /// apart), within twice their median spacing at that rank.
+///
+/// Cost is bounded on any input (the request path runs it before GDC checks
+/// the deadline): the spacing is measured on at most [`SPACING_PROBES`]
+/// evenly spaced points, and neighbour counting stops at [`MIN_NEIGHBOURS`].
 fn supported(points: &[Vec3]) -> Vec<bool> {
     let keep = supported_within(points, NEIGHBOUR_RADIUS);
     if keep.iter().filter(|k| **k).count() * 10 >= points.len() * 9 {
         return keep;
     }
+    let stride = points.len().div_ceil(SPACING_PROBES).max(1);
     let mut spacing: Vec<Real> = (0..points.len())
+        .step_by(stride)
         .map(|i| nth_neighbour_distance(points, i, MIN_NEIGHBOURS))
         .collect();
     let radius = 2.0 * quantile(&mut spacing, 0.5).unwrap_or(NEIGHBOUR_RADIUS);
-    supported_within(points, radius.max(NEIGHBOUR_RADIUS))
+    // A cloud scattered through a cube has a huge spacing; the cap keeps the
+    // hash grid's cells small enough to mean "a neighbour" (and cheap).
+    supported_within(points, radius.clamp(NEIGHBOUR_RADIUS, MAX_NEIGHBOUR_RADIUS))
 }
 
-/// Distance from point `i` to its `n`-th nearest other point (brute force:
-/// only sparse clouds get here, and they are small).
+/// How many points the sparse-cloud spacing is measured on (each costs one
+/// pass over the cloud).
+const SPACING_PROBES: usize = 128;
+/// The widest neighbourhood a sparse cloud's points may be supported within (m).
+const MAX_NEIGHBOUR_RADIUS: Real = 0.02;
+
+/// Distance from point `i` to its `n`-th nearest other point (one pass).
 fn nth_neighbour_distance(points: &[Vec3], i: usize, n: usize) -> Real {
     let mut d: Vec<Real> = points
         .iter()
@@ -152,20 +177,16 @@ fn supported_within(points: &[Vec3], radius: Real) -> Vec<bool> {
         .enumerate()
         .map(|(i, p)| {
             let (a, b, c) = key(*p);
-            let mut n = 0;
-            for da in -1..=1 {
-                for db in -1..=1 {
-                    for dc in -1..=1 {
-                        if let Some(v) = grid.get(&(a + da, b + db, c + dc)) {
-                            n += v
-                                .iter()
-                                .filter(|&&j| j != i && points[j].distance_squared(*p) <= r2)
-                                .count();
-                        }
-                    }
-                }
-            }
-            n >= MIN_NEIGHBOURS
+            // Stops at MIN_NEIGHBOURS: a cloud piled into one cell costs
+            // O(n), not O(n²).
+            (-1..=1)
+                .flat_map(|da| (-1..=1).flat_map(move |db| (-1..=1).map(move |dc| (a + da, b + db, c + dc))))
+                .filter_map(|cell| grid.get(&cell))
+                .flat_map(|v| v.iter())
+                .filter(|&&j| j != i && points[j].distance_squared(*p) <= r2)
+                .take(MIN_NEIGHBOURS)
+                .count()
+                >= MIN_NEIGHBOURS
         })
         .collect()
 }
@@ -214,7 +235,20 @@ impl CompletedMug {
     /// Complete the mug seen as `cloud` (mug frame); `margin` (m) grows the
     /// model everywhere. Returns `None` when fewer than 16 points survive
     /// outlier rejection (the pipeline refuses such clouds earlier).
+    ///
+    /// The model is built about a body axis refitted from the points
+    /// ([`refit`]): the given frame only has to be near the mug's.
     pub fn from_cloud(cloud: &[Vec3], margin: Real) -> Option<CompletedMug> {
+        Self::build(cloud, margin, true)
+    }
+
+    /// [`Self::from_cloud`] trusting the given frame exactly (no refit): what
+    /// the refit is measured against.
+    pub fn from_cloud_in_given_frame(cloud: &[Vec3], margin: Real) -> Option<CompletedMug> {
+        Self::build(cloud, margin, false)
+    }
+
+    fn build(cloud: &[Vec3], margin: Real, refit: bool) -> Option<CompletedMug> {
         let keep = supported(cloud);
         let pts: Vec<Vec3> = cloud
             .iter()
@@ -227,6 +261,18 @@ impl CompletedMug {
         }
         let sector = HANDLE_SECTOR_DEG.to_radians();
         let in_sector = |p: &Vec3| p.y.atan2(p.x).abs() <= sector;
+        // Refit the axis from the wall, then work in that frame.
+        let wall: Vec<Vec3> = pts
+            .iter()
+            .copied()
+            .filter(|p| !in_sector(p) && p.z > WALL_ABOVE)
+            .collect();
+        let axis = if refit {
+            refit::body_axis(&wall)
+        } else {
+            Pose::IDENTITY
+        };
+        let pts: Vec<Vec3> = pts.iter().map(|p| axis.inverse_transform_point(*p)).collect();
         // Body points: outside the handle's sector, or farther from the plane
         // y = 0 than any handle tube reaches (the body is round, so they
         // inform its radius as well as any).
@@ -325,6 +371,7 @@ impl CompletedMug {
             ));
         }
         Some(CompletedMug {
+            to_local: axis.inverse(),
             radius,
             height: rim + margin,
             margin,
@@ -446,9 +493,16 @@ impl CompletedMug {
         })
     }
 
-    /// Local bounds `(min, max)` of the model.
-    pub fn bounds(&self) -> (Vec3, Vec3) {
+    /// Bounds `(min, max)` of the model in its refitted frame
+    /// ([`Self::to_local`]).
+    pub fn local_bounds(&self) -> (Vec3, Vec3) {
         (self.lo, self.hi)
+    }
+
+    /// The map from the given mug frame into the frame the model was built
+    /// in: identity up to the refit of the body axis.
+    pub fn to_local(&self) -> Pose {
+        self.to_local
     }
 
     /// The handle slab's half-width (tube radius + margin), when a handle was seen.
@@ -463,12 +517,17 @@ impl CompletedMug {
 
     /// How deep a mug-frame point lies inside the completed mug (m, ≤ 0 outside).
     pub fn depth(&self, p: Vec3) -> Real {
-        let (body, handle) = self.depth_by_part(p);
+        self.depth_local(self.to_local.transform_point(p))
+    }
+
+    /// [`Self::depth`] of a point already in the model's frame ([`Self::to_local`]).
+    pub fn depth_local(&self, p: Vec3) -> Real {
+        let (body, handle) = self.depth_by_part_local(p);
         body.max(handle)
     }
 
-    /// [`Self::depth`] in the body and in the handle, apart.
-    pub fn depth_by_part(&self, p: Vec3) -> (Real, Real) {
+    /// [`Self::depth_local`] in the body and in the handle, apart.
+    fn depth_by_part_local(&self, p: Vec3) -> (Real, Real) {
         if p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
             return (-1.0, -1.0);
         }
@@ -483,7 +542,8 @@ impl CompletedMug {
     }
 
     /// Samples of the completed mug's outer layer (within `layer` m of its
-    /// surface) on a grid of `cell` m: C_GDC's volume samples.
+    /// surface) on a grid of `cell` m (in the model's frame), returned in the
+    /// given mug frame: C_GDC's volume samples.
     pub fn layer_samples(&self, cell: Real, layer: Real) -> Vec<Vec3> {
         let n = ((self.hi - self.lo) / cell).ceil();
         let mut out = Vec::new();
@@ -491,9 +551,9 @@ impl CompletedMug {
             for j in 0..n.y as usize {
                 for i in 0..n.x as usize {
                     let p = self.lo + (Vec3::new(i as Real, j as Real, k as Real) + 0.5) * cell;
-                    let d = self.depth(p);
+                    let d = self.depth_local(p);
                     if d > 0.0 && d <= layer {
-                        out.push(p);
+                        out.push(self.to_local.inverse_transform_point(p));
                     }
                 }
             }
