@@ -10,6 +10,7 @@ use burn::prelude::Device;
 use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::pipeline::{Pipeline, PipelineConfig};
 use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::schedule::hybrid::TranslationRenoise;
 use lhgd_shared::limits;
 use serde::Deserialize;
 
@@ -38,7 +39,7 @@ pub struct Config {
     #[serde(default)]
     pub request: RequestLimits,
     #[serde(default)]
-    pub gdc: Gdc,
+    pub gdc: GdcParams,
     #[serde(default)]
     pub batching: Batching,
     #[serde(default)]
@@ -80,39 +81,6 @@ impl Default for RequestLimits {
             default_k: 32,
             max_k: limits::MAX_K,
             max_points: limits::MAX_POINTS,
-        }
-    }
-}
-
-/// GDC correction parameters (DESIGN §9).
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Gdc {
-    pub max_iters: usize,
-    /// Correction timestep t_c.
-    pub t_c: usize,
-    /// β_start of the correction schedule (m²).
-    pub beta_start: f32,
-    /// Proposals per iteration (1 = the paper).
-    pub proposals: usize,
-    /// Largest drop searched by C_GDC (m).
-    pub z_max: f32,
-    pub z_step: f32,
-    /// How far an unknown mug's completed model (body of revolution and
-    /// mirrored handle, built from its cloud) is grown for sensor noise (m).
-    pub unknown_mug_margin: f32,
-}
-
-impl Default for Gdc {
-    fn default() -> Self {
-        Gdc {
-            max_iters: 100,
-            t_c: 1,
-            beta_start: 3e-5,
-            proposals: 1,
-            z_max: 0.05,
-            z_step: 0.002,
-            unknown_mug_margin: 0.0,
         }
     }
 }
@@ -239,10 +207,14 @@ impl Config {
             return bad("diffusion.steps", format!("must be in 1..={}", limits::MAX_STEPS));
         }
         let g = &self.gdc;
-        if g.t_c == 0 || g.t_c > self.diffusion.steps {
+        // t_c indexes GDC's own re-noising schedule, not the reverse diffusion's steps.
+        if g.t_c == 0 || g.t_c > TranslationRenoise::STEPS {
             return bad(
                 "gdc.t_c",
-                format!("must be in 1..=diffusion.steps ({})", self.diffusion.steps),
+                format!(
+                    "must be in 1..={} (a step of GDC's re-noising schedule)",
+                    TranslationRenoise::STEPS
+                ),
             );
         }
         if g.proposals == 0 {
@@ -256,6 +228,12 @@ impl Config {
         }
         if !(g.unknown_mug_margin >= 0.0 && g.unknown_mug_margin < 0.02) {
             return bad("gdc.unknown_mug_margin", "must be in [0, 0.02) m".into());
+        }
+        if !(g.tolerance >= 0.0 && g.tolerance <= 0.005) {
+            return bad("gdc.tolerance", "must be in [0, 0.005] m".into());
+        }
+        if g.max_iters > 10_000 {
+            return bad("gdc.max_iters", "must be at most 10000".into());
         }
         let b = &self.batching;
         if b.max_batch == 0 || b.queue_bound < b.max_batch {
@@ -313,16 +291,7 @@ impl Config {
             racks: self.racks.clone(),
             known_mugs: self.known_mugs.clone(),
             steps: Some(self.diffusion.steps),
-            gdc: GdcParams {
-                max_iters: self.gdc.max_iters,
-                t_c: self.gdc.t_c,
-                beta_start: self.gdc.beta_start as f64,
-                proposals: self.gdc.proposals,
-                z_max: self.gdc.z_max,
-                z_step: self.gdc.z_step,
-                ..GdcParams::default()
-            },
-            unknown_mug_margin: self.gdc.unknown_mug_margin,
+            gdc: self.gdc.clone(),
             max_k: self.request.max_k,
             max_points: self.request.max_points,
             inject_gdc_panic_seed: None,

@@ -227,6 +227,8 @@ mod tests {
                 "request.default_k",
             ),
             (&format!("{base}[gdc]\nt_c = 0\n"), "gdc.t_c"),
+            (&format!("{base}[gdc]\nt_c = 1001\n"), "gdc.t_c"),
+            (&format!("{base}[gdc]\ntolerance = -1.0\n"), "gdc.tolerance"),
             (
                 &format!("{base}[batching]\nmax_batch = 8\nqueue_bound = 2\n"),
                 "batching.queue_bound",

@@ -32,17 +32,32 @@ use crate::scene::{Mug, Rack};
 use crate::schedule::ScheduleError;
 use crate::schedule::hybrid::TranslationRenoise;
 
-/// GDC settings (the daemon's `[gdc]` table).
+/// GDC settings: the daemon's `[gdc]` table deserialises into this directly
+/// (missing keys take the defaults, unknown keys are an error).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct GdcParams {
+    /// Correction iterations per candidate at most.
     pub max_iters: usize,
+    /// Correction timestep t_c: a step of the re-noising schedule
+    /// (1..=[`TranslationRenoise::STEPS`]), not of the reverse diffusion.
     pub t_c: usize,
+    /// β_start of the re-noising schedule (m²).
     pub beta_start: f64,
+    /// Proposals per iteration (1 = the paper).
     pub proposals: usize,
+    /// Largest drop searched by C_GDC (m), and its step.
     pub z_max: Real,
     pub z_step: Real,
     /// Overlap tolerance (m), as in the success test.
     pub tolerance: Real,
+    /// How far an unknown mug's completed model is grown to cover sensor
+    /// noise (m, [`crate::completion`]).
+    pub unknown_mug_margin: Real,
+    /// Refit an unknown mug's body axis to its wall before completing it
+    /// (`completion::refit`): right for a frame that is estimated or measured
+    /// (a few degrees / millimetres off); `false` trusts a frame known exactly.
+    pub unknown_mug_refit_axis: bool,
 }
 
 impl Default for GdcParams {
@@ -55,6 +70,8 @@ impl Default for GdcParams {
             z_max: 0.05,
             z_step: 0.002,
             tolerance: crate::scene::success::OVERLAP_TOL,
+            unknown_mug_margin: 0.0,
+            unknown_mug_refit_axis: true,
         }
     }
 }
@@ -96,6 +113,16 @@ impl MugModel {
     /// for sensor noise; `None` when too few points survive outlier rejection.
     pub fn completed(cloud: &[Vec3], margin: Real) -> Option<MugModel> {
         Some(Self::of_completed(CompletedMug::from_cloud(cloud, margin)?))
+    }
+
+    /// [`Self::completed`] per the GDC settings (margin, axis refit).
+    pub fn completed_with(cloud: &[Vec3], params: &GdcParams) -> Option<MugModel> {
+        let mug = if params.unknown_mug_refit_axis {
+            CompletedMug::from_cloud(cloud, params.unknown_mug_margin)
+        } else {
+            CompletedMug::from_cloud_in_given_frame(cloud, params.unknown_mug_margin)
+        };
+        Some(Self::of_completed(mug?))
     }
 
     /// GDC's model of an already completed unknown mug.
@@ -461,9 +488,31 @@ mod tests {
         assert_eq!(c_gdc(&model, &far, &rack, -Vec3::Z, &params), 0.0);
         // Independent check: the covered volume can never exceed the mug's volume.
         assert!(c * rack.voxels.volume() <= mug.voxels.volume() * 1.05);
-        // Lowering 4 mm before scoring finds the same maximum or less.
-        let lowered = compose(&pose(Rot::IDENTITY, Vec3::new(0.0, 0.0, -0.01)), &hung);
-        assert!(c_gdc(&model, &lowered, &rack, -Vec3::Z, &params) >= 0.0);
+        // It is the largest single-height coverage over the drop: each height
+        // scored alone (z_max = 0) at the pose lowered by it.
+        let single = GdcParams {
+            z_max: 0.0,
+            ..params.clone()
+        };
+        let steps = (params.z_max / params.z_step).floor() as usize;
+        let best = (0..=steps)
+            .map(|k| {
+                let down = Vec3::new(0.0, 0.0, -(k as Real) * params.z_step);
+                c_gdc(
+                    &model,
+                    &compose(&pose(Rot::IDENTITY, down), &hung),
+                    &rack,
+                    -Vec3::Z,
+                    &single,
+                )
+            })
+            .fold(0.0, Real::max);
+        // (Within 1 %: a sample moved by the pose instead of along the drop
+        // may round into the next voxel.)
+        assert!(
+            (c - best).abs() <= 0.01 * c,
+            "C_GDC {c} vs best single height {best}"
+        );
     }
 
     /// `segment_may_hit` = false must mean no height of the drop is occupied:
@@ -516,7 +565,13 @@ mod tests {
         }
         assert!(model.overlaps(&into, &rack, 0.0005), "starts in the post");
         let out = correct_and_rank(&model, &[into], &rack, -Vec3::Z, &GdcParams::default(), 8, None).unwrap();
-        assert!(!out[0].overlap && out[0].iterations <= 100, "{:?}", out[0]);
+        // Freed by correction (it started overlapping), before the iteration cap.
+        let cap = GdcParams::default().max_iters;
+        assert!(
+            !out[0].overlap && out[0].iterations >= 1 && out[0].iterations < cap,
+            "{:?}",
+            out[0]
+        );
         assert!(!crate::scene::success::overlaps(
             &mug,
             &out[0].pose,

@@ -139,7 +139,7 @@ pub enum PoseError {
 }
 
 /// Tolerance on |q| − 1 accepted from users (f32 round-trips of a unit quaternion).
-pub const UNIT_QUAT_TOL: Real = 1e-3;
+pub const UNIT_QUAT_TOL: Real = lhgd_shared::limits::UNIT_QUATERNION_TOL;
 
 /// Parse `[x, y, z, qw, qx, qy, qz]`; the quaternion must be unit within [`UNIT_QUAT_TOL`]
 /// and is renormalised exactly.

@@ -35,9 +35,6 @@ pub struct PipelineConfig {
     /// Reverse-diffusion steps (≤ the trained T); `None` = as trained.
     pub steps: Option<usize>,
     pub gdc: GdcParams,
-    /// How far an unknown mug's completed model is grown to cover sensor
-    /// noise (m, [`crate::completion`]).
-    pub unknown_mug_margin: Real,
     pub max_k: usize,
     pub max_points: usize,
     /// Test hook: panic inside the GDC stage of any query with this seed, to
@@ -56,7 +53,6 @@ impl PipelineConfig {
             known_mugs: vec!["*".into()],
             steps: None,
             gdc: GdcParams::default(),
-            unknown_mug_margin: 0.0,
             max_k: limits::MAX_K,
             max_points: limits::MAX_POINTS,
             inject_gdc_panic_seed: None,
@@ -506,7 +502,7 @@ impl Pipeline {
         let model = match known {
             Some(m) => m,
             None => {
-                completed = MugModel::completed(&v.local, self.config.unknown_mug_margin).ok_or_else(|| {
+                completed = MugModel::completed_with(&v.local, &self.config.gdc).ok_or_else(|| {
                     PlanError::Unplannable(format!(
                         "fewer than 16 of the cloud's {} points have {} neighbours within {} mm, too sparse to model the mug",
                         v.local.len(),

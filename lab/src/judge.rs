@@ -195,6 +195,43 @@ fn components(mesh: &TriMesh) -> Vec<TriMesh> {
         .collect()
 }
 
+/// Points of a view that must lie on the handle's free part for the view to
+/// count as showing the handle.
+const HANDLE_SEEN_POINTS: usize = 10;
+
+/// Whether a cloud (mug frame) shows the mug's handle: at least
+/// [`HANDLE_SEEN_POINTS`] of its points lie within the tube's radius + 2 mm of
+/// the free part of the handle's centreline (the outer 60 % of its reach from
+/// the body, away from where it joins the wall). From the true geometry, not
+/// the solver's: the evaluation splits its verdicts by it. A mug without a
+/// handle loop or parameters never shows one.
+pub fn handle_seen(mug: &Mug, cloud: &[Vec3]) -> bool {
+    let (Some(handle), Some(params)) = (&mug.handle, &mug.meta.params) else {
+        return false;
+    };
+    let radial = |p: &Vec3| p.x.hypot(p.y);
+    let (lo, hi) = handle
+        .points
+        .iter()
+        .map(radial)
+        .fold((Real::INFINITY, Real::default()), |(a, b), r| {
+            (a.min(r), b.max(r))
+        });
+    let free: Vec<Vec3> = handle
+        .points
+        .iter()
+        .copied()
+        .filter(|p| radial(p) >= lo + 0.4 * (hi - lo))
+        .collect();
+    let reach = params.handle_radius + 0.002;
+    cloud
+        .iter()
+        .filter(|p| free.iter().any(|c| c.distance(**p) <= reach))
+        .take(HANDLE_SEEN_POINTS)
+        .count()
+        >= HANDLE_SEEN_POINTS
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -265,39 +302,4 @@ mod tests {
             assert!(d > 1e-3, "{id}: sunk pose penetrates only {d} m");
         }
     }
-}
-
-/// Points of a view that must lie on the handle's free part for the view to
-/// count as showing the handle.
-const HANDLE_SEEN_POINTS: usize = 10;
-
-/// Whether a cloud (mug frame) shows the mug's handle: at least
-/// [`HANDLE_SEEN_POINTS`] of its points lie within the tube's radius + 2 mm of
-/// the free part of the handle's centreline (the outer 60 % of its reach from
-/// the body, away from where it joins the wall). From the true geometry, not
-/// the solver's: the evaluation splits its verdicts by it. A mug without a
-/// handle loop or parameters never shows one.
-pub fn handle_seen(mug: &Mug, cloud: &[Vec3]) -> bool {
-    let (Some(handle), Some(params)) = (&mug.handle, &mug.meta.params) else {
-        return false;
-    };
-    let radial = |p: &Vec3| p.x.hypot(p.y);
-    let (lo, hi) = handle
-        .points
-        .iter()
-        .map(radial)
-        .fold((Real::INFINITY, 0.0 as Real), |(a, b), r| (a.min(r), b.max(r)));
-    let free: Vec<Vec3> = handle
-        .points
-        .iter()
-        .copied()
-        .filter(|p| radial(p) >= lo + 0.4 * (hi - lo))
-        .collect();
-    let reach = params.handle_radius + 0.002;
-    cloud
-        .iter()
-        .filter(|p| free.iter().any(|c| c.distance(**p) <= reach))
-        .take(HANDLE_SEEN_POINTS)
-        .count()
-        >= HANDLE_SEEN_POINTS
 }

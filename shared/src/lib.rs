@@ -39,6 +39,9 @@ pub mod limits {
     /// with a known mug pose, lie within this distance of the mug frame's
     /// origin: a mug is ~0.1 m, so anything larger is not one mug.
     pub const MAX_CLOUD_EXTENT_M: f32 = 1.0;
+    /// A pose's quaternion counts as unit when its norm is within this of 1
+    /// (the one tolerance of the wire, the engine and the client).
+    pub const UNIT_QUATERNION_TOL: f32 = 1e-3;
 }
 
 /// Outcome of a request. Every error a user can cause has its own code, so a

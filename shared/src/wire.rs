@@ -392,13 +392,13 @@ pub fn check_workspace(
     Ok(())
 }
 
-/// Checks a pose on the wire: finite, unit quaternion (±1e-3).
+/// Checks a pose on the wire: finite, unit quaternion (±[`limits::UNIT_QUATERNION_TOL`]).
 pub fn check_pose(what: &str, p: &PoseWire) -> Result<(), WireError> {
     if let Some(i) = p.iter().position(|v| !v.is_finite()) {
         return wire_err(Status::NonFinite, format!("{what}[{i}] is {}", p[i]));
     }
     let norm = (p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6]).sqrt();
-    if (norm - 1.0).abs() > 1e-3 {
+    if (norm - 1.0).abs() > limits::UNIT_QUATERNION_TOL {
         return wire_err(
             Status::NotUnitQuaternion,
             format!("{what} quaternion [qw, qx, qy, qz] has norm {norm:.6}; normalise it"),

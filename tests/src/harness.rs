@@ -13,6 +13,27 @@ use std::time::{Duration, Instant};
 
 use crate::repo_root;
 
+/// Waits ≤ `timeout` for `child` (spawned with a piped stdout) to print the
+/// line `want`; panics if it does not (or exits first).
+pub fn wait_for_stdout_line(child: &mut Child, want: &str, timeout: Duration) {
+    let out = child.stdout.take().expect("the child's stdout is piped");
+    let (tx, rx) = mpsc::channel();
+    let want_owned = want.to_string();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            if line.trim() == want_owned {
+                let _ = tx.send(());
+                break;
+            }
+        }
+    });
+    if rx.recv_timeout(timeout).is_err() {
+        let _ = child.kill();
+        panic!("the child did not print `{want}` within {timeout:?}");
+    }
+}
+
 /// A unique service name for one test.
 pub fn unique_service(tag: &str) -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
@@ -132,6 +153,34 @@ impl DaemonProcess {
 
     pub fn log_text(&self) -> String {
         self.log.lock().unwrap().join("\n")
+    }
+
+    /// How many log lines the daemon has written so far.
+    pub fn log_lines(&self) -> usize {
+        self.log.lock().unwrap().len()
+    }
+
+    /// Waits ≤ `timeout` for a log line after the first `after` that
+    /// contains `needle`; panics with the log if none comes.
+    pub fn wait_for_log(&self, after: usize, needle: &str, timeout: Duration) {
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            if self
+                .log
+                .lock()
+                .unwrap()
+                .iter()
+                .skip(after)
+                .any(|l| l.contains(needle))
+            {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        panic!(
+            "no log line with `{needle}` within {timeout:?}:\n{}",
+            self.log_text()
+        );
     }
 
     /// Sends a signal by name (`TERM`, `INT`, `KILL`) with kill(1).

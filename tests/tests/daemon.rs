@@ -9,7 +9,7 @@ use iceoryx2::prelude::*;
 use lhgd_client::{Client, ClientConfig, ClientError};
 use lhgd_shared::wire::ServiceNames;
 use lhgd_tests::clients::mug_query;
-use lhgd_tests::harness::{DaemonProcess, run_client, small_config, unique_service};
+use lhgd_tests::harness::{DaemonProcess, run_client, small_config, unique_service, wait_for_stdout_line};
 
 const DAEMON: &str = env!("CARGO_BIN_EXE_lhgd-test-daemon");
 const CLIENT: &str = env!("CARGO_BIN_EXE_lhgd-test-client");
@@ -151,11 +151,11 @@ fn a_client_killed_mid_request_does_not_disturb_the_others() {
     for round in 0..3 {
         let mut hanger = std::process::Command::new(CLIENT)
             .args(client_args(&d.service, "send-and-hang", 1, 100 + round))
-            .stdout(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(400));
+        wait_for_stdout_line(&mut hanger, "sent", Duration::from_secs(60));
         hanger.kill().unwrap(); // SIGKILL, its request possibly in a batch
         hanger.wait().unwrap();
     }

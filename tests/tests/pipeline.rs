@@ -18,7 +18,6 @@ fn pipeline() -> Pipeline {
         known_mugs: vec!["*".into()],
         steps: Some(25),
         gdc: GdcParams::default(),
-        unknown_mug_margin: 0.0,
         max_k: 64,
         max_points: 16384,
         inject_gdc_panic_seed: None,

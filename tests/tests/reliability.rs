@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use lhgd_client::{Client, ClientConfig, ClientError};
 use lhgd_tests::clients::mug_query;
-use lhgd_tests::harness::{DaemonProcess, run_client, small_config, unique_service};
+use lhgd_tests::harness::{DaemonProcess, run_client, small_config, unique_service, wait_for_stdout_line};
 
 const DAEMON: &str = env!("CARGO_BIN_EXE_lhgd-test-daemon");
 const CLIENT: &str = env!("CARGO_BIN_EXE_lhgd-test-client");
@@ -158,6 +158,7 @@ fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_me
     assert!(st.success(), "{out}");
     let rss0 = d.rss_kib();
     let mut killed = 0;
+    let mut after_kills = 0;
     for wave in 0..10 {
         let hangers: Vec<_> = (0..10)
             .map(|i| {
@@ -171,22 +172,28 @@ fn a_hundred_clients_killed_mid_request_leave_the_daemon_serving_with_bounded_me
                             &(wave * 10 + i + 1).to_string(),
                         ],
                     ))
-                    .stdout(Stdio::null())
+                    .stdout(Stdio::piped())
                     .stderr(Stdio::null())
                     .spawn()
                     .unwrap()
             })
             .collect();
-        std::thread::sleep(Duration::from_millis(700));
+        // Marked before the first kill: a reclaim of this wave may come at once.
+        after_kills = d.log_lines();
         for mut h in hangers {
+            wait_for_stdout_line(&mut h, "sent", Duration::from_secs(60));
             h.kill().unwrap(); // SIGKILL
             h.wait().unwrap();
             killed += 1;
         }
     }
     assert_eq!(killed, 100);
-    // Housekeeping (1 s) reclaims the dead; then the others are served as before.
-    std::thread::sleep(Duration::from_millis(2500));
+    // Housekeeping (every 1 s) reclaims the dead; then the others are served as before.
+    d.wait_for_log(
+        after_kills,
+        "reclaimed resources of dead clients",
+        Duration::from_secs(30),
+    );
     let (st, out, err) = run_client(
         Path::new(CLIENT),
         &args(&d.service, &["--requests", "10", "--seed", "77"]),

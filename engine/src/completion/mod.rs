@@ -590,6 +590,26 @@ mod tests {
     }
 
     #[test]
+    fn a_frame_off_the_axis_is_refitted_onto_it_and_an_exact_one_can_be_trusted() {
+        let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 3).unwrap();
+        let shift = Vec3::new(0.004, -0.003, 0.0);
+        // The cloud in a frame whose origin is `shift` off the mug's axis.
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(5))
+            .into_iter()
+            .map(|p| p - shift)
+            .collect();
+        let refit = CompletedMug::from_cloud(&cloud, 0.0).unwrap();
+        // The model's frame sits on the true axis: a given-frame point p is
+        // the true p + shift, so the given origin maps to +shift.
+        let moved = refit.to_local().transform_point(Vec3::ZERO);
+        let off = Vec3::new(moved.x - shift.x, moved.y - shift.y, 0.0).length();
+        assert!(off < 0.0015, "refitted origin {moved}, expected {shift}");
+        let trusted = CompletedMug::from_cloud_in_given_frame(&cloud, 0.0).unwrap();
+        assert_eq!(trusted.to_local(), Pose::IDENTITY);
+    }
+
+    #[test]
     fn a_sparse_cloud_of_the_whole_surface_keeps_its_points() {
         // 1024 points over a whole mug lie about 7 mm apart: not flying pixels.
         let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 1).unwrap();

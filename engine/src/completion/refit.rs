@@ -70,9 +70,11 @@ fn solve(mut a: [[f64; NP]; NP], mut b: [f64; NP]) -> Option<[f64; NP]> {
         a.swap(c, pivot);
         b.swap(c, pivot);
         for r in c + 1..NP {
-            let f = a[r][c] / a[c][c];
-            for k in c..NP {
-                a[r][k] -= f * a[c][k];
+            let (upper, lower) = a.split_at_mut(r);
+            let (pivot_row, row) = (&upper[c], &mut lower[0]);
+            let f = row[c] / pivot_row[c];
+            for (x, p) in row[c..].iter_mut().zip(&pivot_row[c..]) {
+                *x -= f * p;
             }
             b[r] -= f * b[c];
         }
@@ -175,9 +177,11 @@ pub(super) fn body_axis(wall: &[Vec3]) -> Pose {
         };
     }
     let tilt = t[2].hypot(t[3]).atan().to_degrees();
-    if tilt > MAX_TILT_DEG || t[0].hypot(t[1]) > MAX_OFFSET {
+    let offset = t[0].hypot(t[1]);
+    if tilt > MAX_TILT_DEG || offset > MAX_OFFSET {
         return Pose::IDENTITY;
     }
+
     let u = axis_dir(&t);
     let dir = Vec3::new(u[0] as Real, u[1] as Real, u[2] as Real);
     pose(

@@ -156,15 +156,6 @@ pub fn save(dir: &Path, cfg: &TrainedConfig, model: Denoiser) -> Result<(), Mode
         })
 }
 
-/// The 9 pose features of the network: normalised translation and the first
-/// two columns of the rotation matrix (the continuous 6-D representation).
-pub fn pose_features(cfg: &TrainedConfig, p: &Pose) -> [f32; 9] {
-    let t = cfg.normalise(p.translation);
-    let m = Mat3::from_quat(p.rotation);
-    let (a, b) = (m.x_axis, m.y_axis);
-    [t.x, t.y, t.z, a.x, a.y, a.z, b.x, b.y, b.z]
-}
-
 /// Features of a pose whose translation is already normalised (the diffusion state).
 pub fn state_features(p: &Pose) -> [f32; 9] {
     let m = Mat3::from_quat(p.rotation);

@@ -151,12 +151,6 @@ impl HandleLoop {
         let q = ((p - self.origin).dot(self.u), (p - self.origin).dot(self.v));
         point_in_polygon(q, &self.polygon).then_some(p)
     }
-
-    /// Is a point of the loop's plane (mug frame) inside the loop?
-    pub fn encloses(&self, p: Vec3) -> bool {
-        let q = ((p - self.origin).dot(self.u), (p - self.origin).dot(self.v));
-        point_in_polygon(q, &self.polygon)
-    }
 }
 
 /// Even–odd point-in-polygon test.

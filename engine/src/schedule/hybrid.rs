@@ -200,24 +200,6 @@ impl HybridScheduler {
         Ok((pose(rotation, translation), [eps_t, eps_r]))
     }
 
-    /// The same forward process with a given noise (deterministic; used by tests
-    /// and by training code that draws its own noise).
-    pub fn add_given_noise(&self, x0: &Pose, t: usize, noise: &Noise) -> Result<Pose, DiffusionError> {
-        check_pose(x0)?;
-        let ab = self.schedule.alpha_bar(t)?;
-        if t == 0 {
-            return Err(ScheduleError::TimestepOutOfRange {
-                t,
-                t_max: self.schedule.len(),
-            }
-            .into());
-        }
-        let (sa, sn) = (ab.sqrt() as Real, (1.0 - ab).sqrt() as Real);
-        let translation = x0.translation * sa + noise[0] * sn;
-        let rotation = (lambda(sa, x0.rotation.normalize()) * so3_exp(noise[1])).normalize();
-        Ok(pose(rotation, translation))
-    }
-
     /// A draw from the prior at t = T: N(0, I) × IGSO(3)(I, 1 − ᾱ_T).
     pub fn sample_prior<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<Pose, DiffusionError> {
         let t = self.schedule.len();
@@ -320,6 +302,9 @@ pub struct TranslationRenoise {
 
 impl TranslationRenoise {
     pub const DEFAULT_BETA_START: f64 = 3e-5;
+    /// Length of the re-noising schedule: `t_c` indexes it (1..=STEPS),
+    /// independently of the reverse diffusion's step count.
+    pub const STEPS: usize = 1000;
 
     pub fn new(beta_start: f64) -> Result<TranslationRenoise, ScheduleError> {
         Ok(TranslationRenoise {
@@ -328,7 +313,7 @@ impl TranslationRenoise {
                     start: beta_start,
                     end: 0.02,
                 },
-                1000,
+                Self::STEPS,
             )?,
         })
     }

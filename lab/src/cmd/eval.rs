@@ -354,8 +354,10 @@ impl Demos {
                     .flat_map(move |(ri, r)| (0..r.hooks.len()).map(move |h| (mi, ri, h)))
             })
             .collect();
+        let bar = progress(pairs.len(), "physics demos (mug, rack, hook)");
         let poses = pairs
             .par_iter()
+            .progress_with(bar.clone())
             .map(|&(mi, ri, h)| {
                 let mug_index = assets
                     .mugs
@@ -376,6 +378,7 @@ impl Demos {
                 ((mugs[mi].meta.id.clone(), racks[ri].meta.id.clone(), h), poses)
             })
             .collect();
+        bar.finish();
         Demos { poses }
     }
 
@@ -601,6 +604,17 @@ fn provenance(weights: &Path, lib: &AssetLibrary, held_out: &[&Mug]) -> Result<S
     ))
 }
 
+/// A progress bar of `len` steps labelled `what` (stderr; hidden when it is not a terminal).
+fn progress(len: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64).with_style(
+        ProgressStyle::with_template("{msg:>40} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
 fn run_trials(
     p: &Pipeline,
     judges: &Judges,
@@ -609,12 +623,7 @@ fn run_trials(
     k: usize,
     what: &str,
 ) -> Vec<Outcome> {
-    let bar = ProgressBar::new(trials.len() as u64).with_style(
-        ProgressStyle::with_template("{msg:>40} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_message(what.to_string());
+    let bar = progress(trials.len(), what);
     let out = trials
         .par_iter()
         .progress_with(bar.clone())

@@ -73,6 +73,9 @@ fn main() {
         let q: GoalQuery = queries[i % queries.len()].clone();
         if a.mode == Mode::SendAndHang {
             let _inflight = client.submit(&q).expect("send");
+            // Tells the test the request is out: it kills us now.
+            println!("sent");
+            std::io::Write::flush(&mut std::io::stdout()).expect("stdout");
             std::thread::sleep(Duration::from_secs(3600));
         }
         let is_bad = a.mode == Mode::Mixed
