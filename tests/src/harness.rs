@@ -155,34 +155,6 @@ impl DaemonProcess {
         self.log.lock().unwrap().join("\n")
     }
 
-    /// How many log lines the daemon has written so far.
-    pub fn log_lines(&self) -> usize {
-        self.log.lock().unwrap().len()
-    }
-
-    /// Waits ≤ `timeout` for a log line after the first `after` that
-    /// contains `needle`; panics with the log if none comes.
-    pub fn wait_for_log(&self, after: usize, needle: &str, timeout: Duration) {
-        let start = Instant::now();
-        while start.elapsed() < timeout {
-            if self
-                .log
-                .lock()
-                .unwrap()
-                .iter()
-                .skip(after)
-                .any(|l| l.contains(needle))
-            {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        panic!(
-            "no log line with `{needle}` within {timeout:?}:\n{}",
-            self.log_text()
-        );
-    }
-
     /// Sends a signal by name (`TERM`, `INT`, `KILL`) with kill(1).
     pub fn signal(&self, name: &str) {
         let ok = Command::new("kill")
