@@ -18,7 +18,7 @@ use lhgd::judge::{MeshSolid, clear_by, penetration};
 use lhgd_engine::gdc::MugModel;
 use lhgd_engine::geometry::{Pose, Real, Vec3, compose, pose, random_unit_vector, so3_exp};
 use lhgd_engine::scene::mug::MugSplit;
-use lhgd_engine::scene::{AssetLibrary, HangSide, Rack, hang_pose};
+use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, Rack, hang_pose};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -76,6 +76,36 @@ impl Counts {
     }
 }
 
+/// A random pose of `mug` around one of `rack`'s hooks: hung by the
+/// threading pose, then tilted about the opening and shifted — threaded,
+/// sunk into the rod, or beside it.
+fn pose_about_a_hook(mug: &Mug, rack: &Rack, rng: &mut ChaCha8Rng) -> Pose {
+    let hook = rng.random_range(0..rack.hooks.len());
+    let side = if rng.random_bool(0.5) {
+        HangSide::Left
+    } else {
+        HangSide::Right
+    };
+    let hung = hang_pose(mug, rack, hook, side, rng.random_range(0.35..0.9)).unwrap();
+    let opening = hung.transform_point(mug.opening_centre().unwrap());
+    let tilt = so3_exp(random_unit_vector(rng) * rng.random_range(0.0..20f32.to_radians()));
+    let shift = random_unit_vector(rng) * 0.010 * rng.random::<Real>().cbrt();
+    compose(&pose(tilt, opening + shift - tilt * opening), &hung)
+}
+
+/// The judge's verdict on a placed mug for [`Counts::add`]: its penetration
+/// (> 0), −2·[`BAND`] when clear by at least [`BAND`], 0 within it.
+fn true_depth(judge: &MeshSolid, about: &Pose, rack_judge: &MeshSolid) -> Real {
+    let deep = penetration(judge, about, rack_judge, &Pose::IDENTITY);
+    if deep > 0.0 {
+        deep
+    } else if clear_by(judge, about, rack_judge, &Pose::IDENTITY, BAND) {
+        -2.0 * BAND
+    } else {
+        0.0
+    }
+}
+
 #[test]
 fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
     let lib = AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap();
@@ -103,26 +133,8 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
                 .collect();
             let model = MugModel::completed(&cloud, 0.0).expect("a 1024-point view is modelled");
             for _ in 0..4 {
-                let hook = rng.random_range(0..rack.hooks.len());
-                let side = if rng.random_bool(0.5) {
-                    HangSide::Left
-                } else {
-                    HangSide::Right
-                };
-                let hung = hang_pose(mug, rack, hook, side, rng.random_range(0.35..0.9)).unwrap();
-                // Tilt about the opening and shift: threaded, sunk, beside the rod.
-                let opening = hung.transform_point(mug.opening_centre().unwrap());
-                let tilt = so3_exp(random_unit_vector(&mut rng) * rng.random_range(0.0..20f32.to_radians()));
-                let shift = random_unit_vector(&mut rng) * 0.010 * rng.random::<Real>().cbrt();
-                let about = compose(&pose(tilt, opening + shift - tilt * opening), &hung);
-                let deep = penetration(&judge, &about, rack_judge, &Pose::IDENTITY);
-                let truth = if deep > 0.0 {
-                    deep
-                } else if clear_by(&judge, &about, rack_judge, &Pose::IDENTITY, BAND) {
-                    -2.0 * BAND
-                } else {
-                    0.0
-                };
+                let about = pose_about_a_hook(mug, rack, &mut rng);
+                let truth = true_depth(&judge, &about, rack_judge);
                 let flagged = model.overlaps(&about, rack, 0.0005);
                 new.add(truth, flagged);
                 old.add(truth, dilated_points_overlap(&cloud, 0.003, &about, rack, 0.0005));
@@ -172,7 +184,7 @@ fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
     let mut rng = ChaCha8Rng::seed_from_u64(15);
     // [frame kind][refit?]
     let mut counts: [[Counts; 2]; 3] = Default::default();
-    let mut hidden = [0usize; 2];
+    let (mut views, mut views_showing_handle) = (0, 0);
     let mut refused = 0;
     for mug in lib
         .split(MugSplit::Unseen)
@@ -202,31 +214,11 @@ fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
                     Some([MugModel::of_completed(given), MugModel::of_completed(refit)])
                 })
                 .collect();
-            if let Some(Some([m, _])) = models.first()
-                && let MugModel::Completed { mug: c, .. } = m
-            {
-                hidden[usize::from(c.has_handle())] += 1;
-            }
+            views_showing_handle += usize::from(lhgd::judge::handle_seen(mug, &cloud));
+            views += 1;
             for _ in 0..4 {
-                let hook = rng.random_range(0..rack.hooks.len());
-                let side = if rng.random_bool(0.5) {
-                    HangSide::Left
-                } else {
-                    HangSide::Right
-                };
-                let hung = hang_pose(mug, rack, hook, side, rng.random_range(0.35..0.9)).unwrap();
-                let opening = hung.transform_point(mug.opening_centre().unwrap());
-                let tilt = so3_exp(random_unit_vector(&mut rng) * rng.random_range(0.0..20f32.to_radians()));
-                let shift = random_unit_vector(&mut rng) * 0.010 * rng.random::<Real>().cbrt();
-                let about = compose(&pose(tilt, opening + shift - tilt * opening), &hung);
-                let deep = penetration(&judge, &about, rack_judge, &Pose::IDENTITY);
-                let truth = if deep > 0.0 {
-                    deep
-                } else if clear_by(&judge, &about, rack_judge, &Pose::IDENTITY, BAND) {
-                    -2.0 * BAND
-                } else {
-                    0.0
-                };
+                let about = pose_about_a_hook(mug, rack, &mut rng);
+                let truth = true_depth(&judge, &about, rack_judge);
                 for (kind, (f, m)) in frames.iter().zip(&models).enumerate() {
                     let (Some(f), Some(m)) = (f, m) else { continue };
                     for (r, model) in m.iter().enumerate() {
@@ -243,9 +235,7 @@ fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
     ];
     let mut table = vec![
         format!(
-            "one view + 1 mm noise + 1 % flying pixels; handle seen in {} of {} views; estimator refused {refused}",
-            hidden[1],
-            hidden[0] + hidden[1]
+            "one view + 1 mm noise + 1 % flying pixels; handle in view in {views_showing_handle} of {views} views; estimator refused {refused}"
         ),
         "| frame | model | deeper than 1 mm: flagged | clear by ≥ 1 mm: kept free | within 1 mm of contact |"
             .into(),

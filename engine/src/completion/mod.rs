@@ -262,12 +262,12 @@ impl CompletedMug {
         let sector = HANDLE_SECTOR_DEG.to_radians();
         let in_sector = |p: &Vec3| p.y.atan2(p.x).abs() <= sector;
         // Refit the axis from the wall, then work in that frame.
-        let wall: Vec<Vec3> = pts
-            .iter()
-            .copied()
-            .filter(|p| !in_sector(p) && p.z > WALL_ABOVE)
-            .collect();
         let axis = if refit {
+            let wall: Vec<Vec3> = pts
+                .iter()
+                .copied()
+                .filter(|p| !in_sector(p) && p.z > WALL_ABOVE)
+                .collect();
             refit::body_axis(&wall)
         } else {
             Pose::IDENTITY

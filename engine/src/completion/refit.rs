@@ -18,7 +18,10 @@
 //!
 //! Measured in `lab/tests/completion.rs` (held-out mugs, one view): with a
 //! frame 5°/5 mm off, the refit keeps about 61 % of truly free poses free
-//! instead of 39 %, at a cost of about two points on an exact frame. The
+//! instead of 39 %, at a cost of about two points on an exact frame (in the
+//! paired evaluation of EVAL.md's commentary: +13 points of success with a
+//! 5°/5 mm frame, −5 with an exact one; `GdcParams::unknown_mug_refit_axis`
+//! turns it off). The
 //! handle plane's azimuth is *not* refitted: the slope of the handle points'
 //! y over x, tried, kept only 72 % of free poses free on exact frames (84 %
 //! without) — one face of a tube seen at an angle is no unbiased sample of
