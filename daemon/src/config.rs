@@ -270,13 +270,15 @@ impl Config {
                 })?;
             }
         }
-        // Stage 4: the model, its tables, the GDC models — exactly what serving uses.
+        // Stage 4: the model, its tables, the GDC models — exactly what serving
+        // uses, over the assets read once above.
         let pipeline =
-            Pipeline::load(self.pipeline_config(), &Device::flex()).map_err(|e| ConfigError::Model {
-                path: path.to_path_buf(),
-                message: e.to_string(),
+            Pipeline::with_assets(self.pipeline_config(), assets, &Device::flex()).map_err(|e| {
+                ConfigError::Model {
+                    path: path.to_path_buf(),
+                    message: e.to_string(),
+                }
             })?;
-        drop(assets);
         Ok(Checked {
             config: self,
             pipeline,

@@ -9,7 +9,7 @@
 //! close to the vocabulary as some correct paraphrases.
 //!
 //! The network is conditioned on a frozen sentence embedding per label, from
-//! the shipped table `assets/weights/language.json` (all-MiniLM-L6-v2; how it was
+//! the shipped table `assets/weights/lhgd/language.json` (all-MiniLM-L6-v2; how it was
 //! made is recorded in the file and in `tools/embed_instructions.py`).
 
 use std::path::Path;
@@ -198,7 +198,32 @@ pub struct TableEntry {
     pub embedding: Vec<f32>,
 }
 
-/// The shipped sentence-embedding table (`language.json`).
+/// Why an instruction table could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error(
+        "{}: {source} (the instruction table `language.json` is stored in the model's folder, beside config.json)",
+        path.display()
+    )]
+    Io {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: not an instruction table: {message}", path.display())]
+    Json {
+        path: std::path::PathBuf,
+        message: String,
+    },
+    #[error("{}: entry `{label}` has {found} values, the table's dim is {dim}", path.display())]
+    Dimension {
+        path: std::path::PathBuf,
+        label: String,
+        found: usize,
+        dim: usize,
+    },
+}
+
+/// A model's sentence-embedding table (`language.json` in its folder).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EmbeddingTable {
     pub encoder: String,
@@ -215,24 +240,21 @@ pub struct EmbeddingTable {
 pub const EMBEDDING_MIN_COSINE: f32 = 0.999;
 
 impl EmbeddingTable {
-    pub fn load(path: &Path) -> Result<EmbeddingTable, crate::scene::SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| crate::scene::SceneError::Io {
+    pub fn load(path: &Path) -> Result<EmbeddingTable, TableError> {
+        let text = std::fs::read_to_string(path).map_err(|source| TableError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        let t: EmbeddingTable = serde_json::from_str(&text).map_err(|e| crate::scene::SceneError::Json {
+        let t: EmbeddingTable = serde_json::from_str(&text).map_err(|e| TableError::Json {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
         if let Some(bad) = t.entries.iter().find(|e| e.embedding.len() != t.dim) {
-            return Err(crate::scene::SceneError::Json {
+            return Err(TableError::Dimension {
                 path: path.to_path_buf(),
-                message: format!(
-                    "entry `{}` has {} values, table dim is {}",
-                    bad.label,
-                    bad.embedding.len(),
-                    t.dim
-                ),
+                label: bad.label.clone(),
+                found: bad.embedding.len(),
+                dim: t.dim,
             });
         }
         Ok(t)
@@ -377,7 +399,7 @@ mod tests {
     fn the_shipped_table_grounds_its_own_vectors_and_rejects_others() {
         let path = Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../assets/weights/language.json"
+            "/../assets/weights/lhgd/language.json"
         ));
         let t = EmbeddingTable::load(path).unwrap();
         assert_eq!((t.dim, t.entries.len()), (384, 11));

@@ -123,35 +123,114 @@ pub struct GoalAnswer {
     pub timings: Timings,
 }
 
-/// Why a query got no answer; each maps to a wire [`Status`].
+/// A size a request can exceed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    CloudPoints,
+    InstructionBytes,
+}
+
+impl std::fmt::Display for Quantity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Quantity::CloudPoints => "cloud points",
+            Quantity::InstructionBytes => "instruction bytes",
+        })
+    }
+}
+
+/// A field of a request (or derived from one) that must be finite or unit length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Field {
+    CloudPoint(usize),
+    RackPose,
+    MugPose,
+    /// The pose estimated from the cloud when none was given.
+    EstimatedMugPose,
+}
+
+impl std::fmt::Display for Field {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Field::CloudPoint(i) => write!(f, "cloud point {i}"),
+            Field::RackPose => f.write_str("rack_pose"),
+            Field::MugPose => f.write_str("mug_pose"),
+            Field::EstimatedMugPose => f.write_str("the estimated mug_pose"),
+        }
+    }
+}
+
+/// Where in the pipeline a deadline passed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    BeforeDiffusion,
+    AfterDiffusion,
+    Gdc,
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Stage::BeforeDiffusion => "before the diffusion",
+            Stage::AfterDiffusion => "after the diffusion",
+            Stage::Gdc => "during the GDC correction",
+        })
+    }
+}
+
+/// Why a valid request can never be planned (the same every time it is sent).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Unplannable {
+    #[error(
+        "fewer than 16 of the cloud's {points} points have {min_neighbours} neighbours within {radius_mm} mm, too sparse to model the mug"
+    )]
+    TooSparse {
+        points: usize,
+        min_neighbours: usize,
+        radius_mm: Real,
+    },
+    /// The network's output was not finite (its message names the step).
+    #[error("{0}")]
+    NonFiniteNetworkOutput(String),
+    #[error("a corrected goal pose is not finite")]
+    NonFiniteGoal,
+}
+
+/// Why a query got no answer; each maps to a wire [`Status`] in
+/// [`PlanError::status`], the one place that mapping lives.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
-    #[error("{0}")]
-    TooLarge(String),
+    #[error("{found} {what}, at most {max}")]
+    TooLarge {
+        what: Quantity,
+        found: usize,
+        max: usize,
+    },
     #[error("mug cloud has {found} points, at least {min} are needed")]
     TooFewPoints { found: usize, min: usize },
     #[error("{0} is not finite")]
-    NonFinite(String),
+    NonFinite(Field),
     #[error("{0} quaternion is not unit length")]
-    NotUnit(&'static str),
+    NotUnit(Field),
     #[error("unknown rack `{id}`; served racks: {}", valid.join(", "))]
     UnknownRack { id: String, valid: Vec<String> },
     #[error("unknown mug `{id}`; known mugs: {}", valid.join(", "))]
     UnknownMug { id: String, valid: Vec<String> },
     #[error(transparent)]
     Language(#[from] LanguageError),
-    #[error("{0}")]
-    BadParameter(String),
-    #[error("{0}")]
-    OutOfWorkspace(String),
+    #[error("k = {k}, must be in 1..={max}")]
+    BadK { k: usize, max: usize },
+    #[error("{}", .0.message)]
+    OutOfWorkspace(lhgd_shared::wire::WireError),
     #[error(
         "no mug pose given and none could be estimated from the cloud: {0}; send the mug pose, or a cloud that shows the handle"
     )]
-    PoseNotEstimable(String),
+    PoseNotEstimable(#[from] crate::estimate::EstimateError),
     #[error("{0}; the request fails the same way every time: check its cloud and poses (units: metres)")]
-    Unplannable(String),
+    Unplannable(#[from] Unplannable),
     #[error("deadline passed {0}")]
-    DeadlineExceeded(&'static str),
+    DeadlineExceeded(Stage),
+    /// A bug of the daemon or engine, confined to the request that met it.
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -159,7 +238,7 @@ pub enum PlanError {
 impl PlanError {
     pub fn status(&self) -> Status {
         match self {
-            PlanError::TooLarge(_) => Status::TooLarge,
+            PlanError::TooLarge { .. } => Status::TooLarge,
             PlanError::TooFewPoints { .. } => Status::TooFewPoints,
             PlanError::NonFinite(_) => Status::NonFinite,
             PlanError::NotUnit(_) => Status::NotUnitQuaternion,
@@ -168,7 +247,7 @@ impl PlanError {
             PlanError::Language(LanguageError::Ungrounded { .. }) => Status::UngroundedInstruction,
             PlanError::Language(LanguageError::HookNotOnRack { .. }) => Status::HookNotOnRack,
             PlanError::Language(LanguageError::BadEmbedding(_)) => Status::BadEmbedding,
-            PlanError::BadParameter(_) => Status::BadParameter,
+            PlanError::BadK { .. } => Status::BadParameter,
             PlanError::OutOfWorkspace(_) => Status::OutOfWorkspace,
             PlanError::PoseNotEstimable(_) => Status::PoseNotEstimable,
             PlanError::Unplannable(_) => Status::Unplannable,
@@ -183,6 +262,8 @@ impl PlanError {
 pub enum LoadError {
     #[error(transparent)]
     Scene(#[from] SceneError),
+    #[error(transparent)]
+    Table(#[from] crate::language::TableError),
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error("{0}")]
@@ -211,11 +292,11 @@ struct Valid {
     hook: Option<String>,
 }
 
-fn check_pose(what: &'static str, p: &Pose) -> Result<(), PlanError> {
+fn check_pose(what: Field, p: &Pose) -> Result<(), PlanError> {
     if !(p.translation.is_finite() && p.rotation.is_finite()) {
-        return Err(PlanError::NonFinite(what.into()));
+        return Err(PlanError::NonFinite(what));
     }
-    if (p.rotation.length() - 1.0).abs() > 1e-3 {
+    if (p.rotation.length() - 1.0).abs() > limits::UNIT_QUATERNION_TOL {
         return Err(PlanError::NotUnit(what));
     }
     Ok(())
@@ -224,8 +305,21 @@ fn check_pose(what: &'static str, p: &Pose) -> Result<(), PlanError> {
 impl Pipeline {
     pub fn load(config: PipelineConfig, device: &Device) -> Result<Pipeline, LoadError> {
         let assets = AssetLibrary::load(&config.assets)?;
-        let table = EmbeddingTable::load(&config.assets.join("weights/language.json"))?;
+        Pipeline::with_assets(config, assets, device)
+    }
+
+    /// [`Pipeline::load`] over assets the caller has loaded already (from
+    /// `config.assets`), so that a caller that checks ids first reads them once.
+    pub fn with_assets(
+        config: PipelineConfig,
+        assets: AssetLibrary,
+        device: &Device,
+    ) -> Result<Pipeline, LoadError> {
+        // The weights first: a missing model folder is named as such, not
+        // as the missing table inside it.
         let (mut trained, net) = model::load(&config.weights, device)?;
+        let table_path = config.weights.join(model::LANGUAGE_FILE);
+        let table = EmbeddingTable::load(&table_path)?;
         if let Some(steps) = config.steps {
             if steps == 0 || steps > trained.scheduler.train_steps {
                 return Err(LoadError::Config(format!(
@@ -260,7 +354,7 @@ impl Pipeline {
             if table.get(label).is_none() {
                 return Err(LoadError::Config(format!(
                     "the instruction table {} has no embedding for the hook label `{label}`",
-                    config.assets.join("weights/language.json").display()
+                    table_path.display()
                 )));
             }
         }
@@ -297,17 +391,18 @@ impl Pipeline {
 
     fn validate(&self, q: &GoalQuery) -> Result<Valid, PlanError> {
         if q.k == 0 || q.k > self.config.max_k {
-            return Err(PlanError::BadParameter(format!(
-                "k = {}, must be in 1..={}",
-                q.k, self.config.max_k
-            )));
+            return Err(PlanError::BadK {
+                k: q.k,
+                max: self.config.max_k,
+            });
         }
         let n = q.cloud.len();
         if n > self.config.max_points {
-            return Err(PlanError::TooLarge(format!(
-                "{n} points, at most {}",
-                self.config.max_points
-            )));
+            return Err(PlanError::TooLarge {
+                what: Quantity::CloudPoints,
+                found: n,
+                max: self.config.max_points,
+            });
         }
         if n < limits::MIN_POINTS {
             return Err(PlanError::TooFewPoints {
@@ -316,11 +411,11 @@ impl Pipeline {
             });
         }
         if let Some(i) = q.cloud.iter().position(|p| !p.is_finite()) {
-            return Err(PlanError::NonFinite(format!("cloud point {i}")));
+            return Err(PlanError::NonFinite(Field::CloudPoint(i)));
         }
-        check_pose("rack_pose", &q.rack_pose)?;
+        check_pose(Field::RackPose, &q.rack_pose)?;
         if let Some(p) = &q.mug_pose {
-            check_pose("mug_pose", p)?;
+            check_pose(Field::MugPose, p)?;
         }
         // The wire's workspace bound, for in-process callers too: beyond it
         // the network's numbers overflow.
@@ -329,7 +424,7 @@ impl Pipeline {
             &pose_to_array(&q.rack_pose),
             q.mug_pose.map(|p| pose_to_array(&p)).as_ref(),
         )
-        .map_err(|e| PlanError::OutOfWorkspace(e.message))?;
+        .map_err(PlanError::OutOfWorkspace)?;
         let rack = self
             .racks
             .iter()
@@ -356,7 +451,11 @@ impl Pipeline {
         let g = match &q.instruction {
             Instruction::Text(s) => {
                 if s.len() > limits::MAX_INSTRUCTION_BYTES {
-                    return Err(PlanError::TooLarge(format!("instruction of {} bytes", s.len())));
+                    return Err(PlanError::TooLarge {
+                        what: Quantity::InstructionBytes,
+                        found: s.len(),
+                        max: limits::MAX_INSTRUCTION_BYTES,
+                    });
                 }
                 ground(s, &hooks)?
             }
@@ -365,10 +464,16 @@ impl Pipeline {
         // The mug's current pose: given, or estimated from the cloud (DESIGN §3).
         let mug_pose = match q.mug_pose {
             Some(p) => p,
-            None => crate::estimate::estimate_mug_pose(&q.cloud)
-                .map_err(|e| PlanError::PoseNotEstimable(e.to_string()))?,
+            None => crate::estimate::estimate_mug_pose(&q.cloud)?,
         };
-        check_pose("mug_pose", &mug_pose)?;
+        check_pose(
+            if q.mug_pose.is_some() {
+                Field::MugPose
+            } else {
+                Field::EstimatedMugPose
+            },
+            &mug_pose,
+        )?;
         let inv = inverse(&mug_pose);
         Ok(Valid {
             rack,
@@ -403,7 +508,7 @@ impl Pipeline {
         for (i, (q, v)) in queries.iter().zip(&checked).enumerate() {
             let Some(v) = v else { continue };
             if expired(q) {
-                results[i] = Some(Err(PlanError::DeadlineExceeded("before the diffusion")));
+                results[i] = Some(Err(PlanError::DeadlineExceeded(Stage::BeforeDiffusion)));
                 continue;
             }
             // Grounding only returns labels of the rack's hooks, and load
@@ -455,7 +560,7 @@ impl Pipeline {
                 None => continue,
             };
             if expired(q) {
-                results[i] = Some(Err(PlanError::DeadlineExceeded("after the diffusion")));
+                results[i] = Some(Err(PlanError::DeadlineExceeded(Stage::AfterDiffusion)));
                 continue;
             }
             let t3 = Instant::now();
@@ -502,14 +607,12 @@ impl Pipeline {
         let model = match known {
             Some(m) => m,
             None => {
-                completed = MugModel::completed_with(&v.local, &self.config.gdc).ok_or_else(|| {
-                    PlanError::Unplannable(format!(
-                        "fewer than 16 of the cloud's {} points have {} neighbours within {} mm, too sparse to model the mug",
-                        v.local.len(),
-                        crate::completion::MIN_NEIGHBOURS,
-                        crate::completion::NEIGHBOUR_RADIUS * 1e3
-                    ))
-                })?;
+                completed =
+                    MugModel::completed_with(&v.local, &self.config.gdc).ok_or(Unplannable::TooSparse {
+                        points: v.local.len(),
+                        min_neighbours: crate::completion::MIN_NEIGHBOURS,
+                        radius_mm: crate::completion::NEIGHBOUR_RADIUS * 1e3,
+                    })?;
                 &completed
             }
         };
@@ -519,7 +622,7 @@ impl Pipeline {
         } else {
             correct_and_rank(model, poses, rack, down, &self.config.gdc, q.seed, q.deadline).map_err(|e| {
                 match e {
-                    GdcError::DeadlineExceeded => PlanError::DeadlineExceeded("during the GDC correction"),
+                    GdcError::DeadlineExceeded => PlanError::DeadlineExceeded(Stage::Gdc),
                     GdcError::Schedule(e) => PlanError::Internal(e.to_string()),
                 }
             })?
@@ -533,9 +636,7 @@ impl Pipeline {
             let delta = compose(&goal, &to_mug);
             let finite = |p: &Pose| p.translation.is_finite() && p.rotation.is_finite();
             if !(finite(&goal) && finite(&delta) && s.c_gdc.is_finite()) {
-                return Err(PlanError::Unplannable(
-                    "a corrected goal pose is not finite".into(),
-                ));
+                return Err(Unplannable::NonFiniteGoal.into());
             }
             let at = s.pose.transform_point(handle);
             let hook = rack
@@ -604,10 +705,10 @@ fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
 fn model_error(e: ModelError) -> PlanError {
     match e {
         ModelError::NonFiniteOutput { .. } | ModelError::Diffusion(DiffusionError::NonFinite { .. }) => {
-            PlanError::Unplannable(e.to_string())
+            Unplannable::NonFiniteNetworkOutput(e.to_string()).into()
         }
         ModelError::TooFewPoints { found, min } => PlanError::TooFewPoints { found, min },
-        ModelError::NonFinite(i) => PlanError::NonFinite(format!("cloud point {i}")),
+        ModelError::NonFinite(i) => PlanError::NonFinite(Field::CloudPoint(i)),
         ModelError::EmbeddingSize { found, expected } => PlanError::Language(LanguageError::BadEmbedding(
             format!("{found} values, expected {expected}"),
         )),

@@ -1,115 +1,37 @@
-//! Line plots as PNG, self-contained: axes, grid, tick labels, legend.
-//!
-//! plotters needs system fonts (font-kit) for any text, which these machines
-//! may lack; this draws its own text with a 3×5 pixel font scaled up, so plots
-//! render identically everywhere with no font files.
+//! Line plots as PNG (axes, grid, tick labels, legend), drawn by plotters on
+//! its bitmap backend. Text uses a font compiled into the binary (Ubuntu
+//! Light from `epaint_default_fonts`, registered with plotters' `ab_glyph`
+//! renderer), so a plot looks the same on every machine and needs no system
+//! fonts — plotters' default text path (font-kit) would need them.
 
-use anyhow::{Context, Result};
-use image::{Rgb, RgbImage};
+use std::ops::Range;
 use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::{Context, Result, anyhow};
+use image::RgbImage;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::prelude::*;
 
 use crate::train::EpochLog;
 
-/// 3×5 glyphs, rows top to bottom, '#' = ink.
-fn glyph(c: char) -> [&'static str; 5] {
-    match c.to_ascii_uppercase() {
-        '0' => ["###", "#.#", "#.#", "#.#", "###"],
-        '1' => [".#.", "##.", ".#.", ".#.", "###"],
-        '2' => ["###", "..#", "###", "#..", "###"],
-        '3' => ["###", "..#", "###", "..#", "###"],
-        '4' => ["#.#", "#.#", "###", "..#", "..#"],
-        '5' => ["###", "#..", "###", "..#", "###"],
-        '6' => ["###", "#..", "###", "#.#", "###"],
-        '7' => ["###", "..#", "..#", "..#", "..#"],
-        '8' => ["###", "#.#", "###", "#.#", "###"],
-        '9' => ["###", "#.#", "###", "..#", "###"],
-        '.' => ["...", "...", "...", "...", ".#."],
-        '-' => ["...", "...", "###", "...", "..."],
-        '+' => ["...", ".#.", "###", ".#.", "..."],
-        '%' => ["#.#", "..#", ".#.", "#..", "#.#"],
-        '/' => ["..#", "..#", ".#.", "#..", "#.."],
-        '(' => [".#.", "#..", "#..", "#..", ".#."],
-        ')' => [".#.", "..#", "..#", "..#", ".#."],
-        '=' => ["...", "###", "...", "###", "..."],
-        ':' => ["...", ".#.", "...", ".#.", "..."],
-        'A' => ["###", "#.#", "###", "#.#", "#.#"],
-        'B' => ["##.", "#.#", "##.", "#.#", "##."],
-        'C' => ["###", "#..", "#..", "#..", "###"],
-        'D' => ["##.", "#.#", "#.#", "#.#", "##."],
-        'E' => ["###", "#..", "##.", "#..", "###"],
-        'F' => ["###", "#..", "##.", "#..", "#.."],
-        'G' => ["###", "#..", "#.#", "#.#", "###"],
-        'H' => ["#.#", "#.#", "###", "#.#", "#.#"],
-        'I' => ["###", ".#.", ".#.", ".#.", "###"],
-        'J' => ["..#", "..#", "..#", "#.#", "###"],
-        'K' => ["#.#", "#.#", "##.", "#.#", "#.#"],
-        'L' => ["#..", "#..", "#..", "#..", "###"],
-        'M' => ["#.#", "###", "###", "#.#", "#.#"],
-        'N' => ["##.", "#.#", "#.#", "#.#", "#.#"],
-        'O' => ["###", "#.#", "#.#", "#.#", "###"],
-        'P' => ["###", "#.#", "###", "#..", "#.."],
-        'Q' => ["###", "#.#", "#.#", "###", "..#"],
-        'R' => ["##.", "#.#", "##.", "#.#", "#.#"],
-        'S' => ["###", "#..", "###", "..#", "###"],
-        'T' => ["###", ".#.", ".#.", ".#.", ".#."],
-        'U' => ["#.#", "#.#", "#.#", "#.#", "###"],
-        'V' => ["#.#", "#.#", "#.#", "#.#", ".#."],
-        'W' => ["#.#", "#.#", "###", "###", "#.#"],
-        'X' => ["#.#", "#.#", ".#.", "#.#", "#.#"],
-        'Y' => ["#.#", "#.#", ".#.", ".#.", ".#."],
-        'Z' => ["###", "..#", ".#.", "#..", "###"],
-        _ => ["...", "...", "...", "...", "..."],
+/// The name the bundled font is registered under.
+const FONT: &str = "lhgd-sans";
+
+/// Registers the bundled font with plotters once per process.
+fn font() -> Result<&'static str> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT).is_ok()
+    });
+    if ok {
+        Ok(FONT)
+    } else {
+        Err(anyhow!("the bundled plot font does not parse"))
     }
 }
 
-const INK: Rgb<u8> = Rgb([40, 40, 40]);
-const GRID: Rgb<u8> = Rgb([225, 225, 225]);
-
-fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, scale: i64, colour: Rgb<u8>) {
-    for (i, c) in s.chars().enumerate() {
-        for (r, row) in glyph(c).iter().enumerate() {
-            for (col, ch) in row.chars().enumerate() {
-                if ch == '#' {
-                    for dy in 0..scale {
-                        for dx in 0..scale {
-                            put(
-                                img,
-                                x + (i as i64 * 4 + col as i64) * scale + dx,
-                                y + r as i64 * scale + dy,
-                                colour,
-                            );
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-fn text_width(s: &str, scale: i64) -> i64 {
-    s.chars().count() as i64 * 4 * scale
-}
-
-fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
-    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-        img.put_pixel(x as u32, y as u32, c);
-    }
-}
-
-fn line(img: &mut RgbImage, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: Rgb<u8>, width: i64) {
-    let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
-    for k in 0..=n {
-        let t = k as f64 / n as f64;
-        let (x, y) = (x0 + (x1 - x0) * t, y0 + (y1 - y0) * t);
-        for dy in -(width / 2)..=(width / 2) {
-            for dx in -(width / 2)..=(width / 2) {
-                put(img, x.round() as i64 + dx, y.round() as i64 + dy, c);
-            }
-        }
-    }
-}
-
-/// One line of a plot.
+/// One line of a chart.
 pub struct Series {
     pub name: String,
     pub colour: [u8; 3],
@@ -121,131 +43,117 @@ pub struct Chart {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
+    /// Logarithmic y axis (points with y ≤ 0 are left out).
     pub log_y: bool,
     pub series: Vec<Series>,
 }
 
-fn fmt_tick(v: f64) -> String {
-    let a = v.abs();
-    if a == 0.0 {
-        "0".into()
-    } else if !(1e-3..1e4).contains(&a) {
-        format!("{v:.0e}")
-    } else if a >= 100.0 {
-        format!("{v:.0}")
-    } else if a >= 1.0 {
-        format!("{v:.1}")
-    } else {
-        format!("{v:.3}")
-    }
-}
-
 impl Chart {
-    /// Render to a `width × height` image.
-    pub fn render(&self, width: u32, height: u32) -> RgbImage {
-        let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
-        let (l, r, t, b) = (90.0, 30.0, 50.0, 70.0);
-        let (w, h) = (width as f64 - l - r, height as f64 - t - b);
-        let pts: Vec<(f64, f64)> = self
-            .series
+    /// The series' drawable points: finite, and positive on a log axis.
+    fn points(&self, s: &Series) -> Vec<(f64, f64)> {
+        s.points
             .iter()
-            .flat_map(|s| s.points.iter().copied())
+            .copied()
             .filter(|p| p.0.is_finite() && p.1.is_finite() && (!self.log_y || p.1 > 0.0))
-            .collect();
-        let fy = |y: f64| if self.log_y { y.log10() } else { y };
-        let (mut x0, mut x1) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
-            (a.0.min(p.0), a.1.max(p.0))
-        });
-        let (mut y0, mut y1) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
-            (a.0.min(fy(p.1)), a.1.max(fy(p.1)))
-        });
+            .collect()
+    }
+
+    /// The axes' ranges over every drawable point, never empty; a linear y
+    /// range gets 5 % room above and below, a log one a factor 1.2.
+    fn ranges(&self) -> (Range<f64>, Range<f64>) {
+        let pts: Vec<(f64, f64)> = self.series.iter().flat_map(|s| self.points(s)).collect();
+        let span = |v: &mut dyn Iterator<Item = f64>| {
+            v.fold((f64::INFINITY, f64::NEG_INFINITY), |a, x| {
+                (a.0.min(x), a.1.max(x))
+            })
+        };
+        let (mut x0, mut x1) = span(&mut pts.iter().map(|p| p.0));
+        let (mut y0, mut y1) = span(&mut pts.iter().map(|p| p.1));
         if !x0.is_finite() {
-            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+            (x0, x1, y0, y1) = (0.0, 1.0, 1.0, 2.0);
         }
         if x1 <= x0 {
             x1 = x0 + 1.0;
         }
-        if y1 <= y0 {
-            y1 = y0 + 1.0;
+        if self.log_y {
+            if y1 <= y0 {
+                y1 = y0 * 10.0;
+            }
+            (x0..x1, y0 / 1.2..y1 * 1.2)
+        } else {
+            if y1 <= y0 {
+                y1 = y0 + 1.0;
+            }
+            let pad = (y1 - y0) * 0.05;
+            (x0..x1, y0 - pad..y1 + pad)
         }
-        let pad = (y1 - y0) * 0.05;
-        let (y0, y1) = (y0 - pad, y1 + pad);
-        let px = |x: f64| l + (x - x0) / (x1 - x0) * w;
-        let py = |y: f64| t + h - (fy(y) - y0) / (y1 - y0) * h;
-        // Grid and ticks.
-        for k in 0..=5 {
-            let fx = x0 + (x1 - x0) * k as f64 / 5.0;
-            let gx = px(fx);
-            line(&mut img, (gx, t), (gx, t + h), GRID, 1);
-            let lab = fmt_tick(fx);
-            text(
-                &mut img,
-                gx as i64 - text_width(&lab, 2) / 2,
-                (t + h + 10.0) as i64,
-                &lab,
-                2,
-                INK,
-            );
-            let fyv = y0 + (y1 - y0) * k as f64 / 5.0;
-            let v = if self.log_y { 10f64.powf(fyv) } else { fyv };
-            let gy = t + h - (fyv - y0) / (y1 - y0) * h;
-            line(&mut img, (l, gy), (l + w, gy), GRID, 1);
-            let lab = fmt_tick(v);
-            text(
-                &mut img,
-                l as i64 - 8 - text_width(&lab, 2),
-                gy as i64 - 5,
-                &lab,
-                2,
-                INK,
-            );
+    }
+
+    /// Render to a `width × height` image.
+    pub fn render(&self, width: u32, height: u32) -> Result<RgbImage> {
+        let font = font()?;
+        let mut buf = vec![0u8; width as usize * height as usize * 3];
+        let (xs, ys) = self.ranges();
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+            let drawn = if self.log_y {
+                self.draw(&root, font, xs, ys.log_scale())
+            } else {
+                self.draw(&root, font, xs, ys)
+            };
+            drawn.map_err(|e| anyhow!("drawing the chart `{}`: {e}", self.title))?;
         }
-        line(&mut img, (l, t + h), (l + w, t + h), INK, 1);
-        line(&mut img, (l, t), (l, t + h), INK, 1);
+        RgbImage::from_raw(width, height, buf).context("the chart's pixel buffer has the wrong size")
+    }
+
+    fn draw<Y>(
+        &self,
+        root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+        font: &str,
+        xs: Range<f64>,
+        ys: Y,
+    ) -> Result<(), Box<dyn std::error::Error>>
+    where
+        Y: AsRangedCoord<Value = f64>,
+        Y::CoordDescType: ValueFormatter<f64>,
+    {
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, (font, 20))
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(64)
+            .build_cartesian_2d(xs, ys)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style((font, 14))
+            .axis_desc_style((font, 15))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()?;
         for s in &self.series {
-            let c = Rgb(s.colour);
-            let ps: Vec<(f64, f64)> = s
-                .points
-                .iter()
-                .filter(|p| p.0.is_finite() && p.1.is_finite() && (!self.log_y || p.1 > 0.0))
-                .map(|&(x, y)| (px(x), py(y)))
-                .collect();
-            for w2 in ps.windows(2) {
-                line(&mut img, w2[0], w2[1], c, 2);
-            }
-            for &p in &ps {
-                line(&mut img, (p.0 - 2.0, p.1), (p.0 + 2.0, p.1), c, 3);
-            }
+            let colour = RGBColor(s.colour[0], s.colour[1], s.colour[2]);
+            let pts = self.points(s);
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))?
+                .label(&s.name)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(3)));
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
         }
-        text(&mut img, l as i64, 15, &self.title, 3, INK);
-        let xl = &self.x_label;
-        text(
-            &mut img,
-            (l + w / 2.0) as i64 - text_width(xl, 2) / 2,
-            height as i64 - 28,
-            xl,
-            2,
-            INK,
-        );
-        text(&mut img, 8, (t - 20.0) as i64, &self.y_label, 2, INK);
-        // Legend, top right.
-        for (i, s) in self.series.iter().enumerate() {
-            let y = t as i64 + 10 + i as i64 * 18;
-            let x = (l + w) as i64 - 10 - text_width(&s.name, 2) - 24;
-            line(
-                &mut img,
-                (x as f64, y as f64 + 5.0),
-                (x as f64 + 16.0, y as f64 + 5.0),
-                Rgb(s.colour),
-                3,
-            );
-            text(&mut img, x + 22, y, &s.name, 2, INK);
-        }
-        img
+        chart
+            .configure_series_labels()
+            .label_font((font, 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(160, 160, 160))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+        root.present()?;
+        Ok(())
     }
 
     pub fn save(&self, path: &Path, width: u32, height: u32) -> Result<()> {
-        self.render(width, height)
+        self.render(width, height)?
             .save(path)
             .with_context(|| format!("writing {}", path.display()))
     }
@@ -278,21 +186,41 @@ pub fn loss_curve(logs: &[EpochLog], path: &Path) -> Result<()> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_chart_draws_its_series_in_their_colours() {
-        let c = Chart {
-            title: "t".into(),
+    fn chart(log_y: bool, points: Vec<(f64, f64)>) -> Chart {
+        Chart {
+            title: "a title".into(),
             x_label: "x".into(),
             y_label: "y".into(),
-            log_y: false,
+            log_y,
             series: vec![Series {
                 name: "a".into(),
                 colour: [200, 0, 0],
-                points: vec![(0.0, 0.0), (1.0, 1.0)],
+                points,
             }],
-        };
-        let img = c.render(300, 200);
-        let red = img.pixels().filter(|p| p.0 == [200, 0, 0]).count();
-        assert!(red > 100, "{red} red pixels");
+        }
+    }
+
+    #[test]
+    fn a_chart_draws_its_series_in_their_colours_and_its_text() {
+        for log_y in [false, true] {
+            let img = chart(log_y, vec![(0.0, 0.5), (1.0, 1.0), (2.0, 0.1)])
+                .render(300, 200)
+                .unwrap();
+            let red = img.pixels().filter(|p| p.0 == [200, 0, 0]).count();
+            assert!(red > 100, "log_y {log_y}: {red} red pixels");
+            // Text and axes: dark pixels that are neither white nor the series.
+            let ink = img.pixels().filter(|p| p.0.iter().all(|&c| c < 100)).count();
+            assert!(ink > 200, "log_y {log_y}: {ink} dark pixels");
+        }
+    }
+
+    #[test]
+    fn degenerate_series_still_render() {
+        for pts in [vec![], vec![(1.0, 1.0)], vec![(0.0, f64::NAN), (1.0, -1.0)]] {
+            for log_y in [false, true] {
+                let img = chart(log_y, pts.clone()).render(200, 150).unwrap();
+                assert_eq!(img.dimensions(), (200, 150));
+            }
+        }
     }
 }

@@ -39,6 +39,9 @@ use crate::dataset::samples::{CloudOptions, observe};
 pub struct TrainOptions {
     pub data: Vec<PathBuf>,
     pub assets: PathBuf,
+    /// The instruction table (`language.json`) the model is conditioned on;
+    /// copied into `out` beside the weights.
+    pub language: PathBuf,
     pub out: PathBuf,
     pub kind: ModelKind,
     pub epochs: usize,
@@ -345,7 +348,7 @@ fn lr_at(opts: &TrainOptions, step: usize, total: usize, warmup: usize) -> f64 {
 pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
-    let table = EmbeddingTable::load(&opts.assets.join("weights/language.json"))?;
+    let table = EmbeddingTable::load(&opts.language)?;
     let (train_items, val_items, provenance) = load_items(&lib, &opts.data)?;
     let (mean, std) = stats(&train_items);
     let cfg = TrainedConfig {
@@ -480,6 +483,13 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
         "arbitrary_fraction": opts.arbitrary_fraction,
     });
     model::save(&opts.out, &final_cfg, model.valid())?;
+    // The table belongs to the model (its labels' embeddings are what the
+    // network was conditioned on): the model folder carries its own copy.
+    let beside = opts.out.join(model::LANGUAGE_FILE);
+    if !same_file(&opts.language, &beside) {
+        std::fs::copy(&opts.language, &beside)
+            .with_context(|| format!("copying {} to {}", opts.language.display(), beside.display()))?;
+    }
     crate::plot::loss_curve(&logs, &opts.out.join("loss.png"))?;
     Ok(logs)
 }
@@ -512,6 +522,11 @@ fn validate(
         n += 1;
     }
     Ok(sum / n as f64)
+}
+
+/// Whether two paths name the same existing file.
+fn same_file(a: &Path, b: &Path) -> bool {
+    matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
 }
 
 fn write_csv(path: &Path, logs: &[EpochLog]) -> Result<()> {

@@ -1,5 +1,6 @@
 //! The `lhgd` binary end to end: assets regenerate byte-identically (and equal
-//! the committed ones), show-scene writes a picture, bad paths fail clearly.
+//! the committed ones), show-scene writes a picture, bad paths fail clearly,
+//! and the one grammar holds (`--out` a folder, `--weights` one model).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -103,12 +104,10 @@ fn show_scene_writes_a_png_and_an_obj_and_every_placement_succeeds() {
     let png = tmp.path().join("scene.png");
     let obj = tmp.path().join("scene.obj");
     let run = lhgd()
-        .args(["show-scene", "--panel-px", "96", "--assets"])
+        .args(["show-scene", "--panel-px", "96", "--obj", "--assets"])
         .arg(repo_assets())
         .arg("--out")
-        .arg(&png)
-        .arg("--obj")
-        .arg(&obj)
+        .arg(tmp.path())
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
@@ -156,6 +155,7 @@ fn plan_prints_ranked_candidates_and_writes_the_scene() {
     let run = lhgd()
         .args([
             "plan",
+            "--obj",
             "--k",
             "4",
             "--rack",
@@ -168,7 +168,7 @@ fn plan_prints_ranked_candidates_and_writes_the_scene() {
         .arg("--weights")
         .arg(repo_assets().join("weights/lhgd"))
         .arg("--out")
-        .arg(&png)
+        .arg(tmp.path())
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
@@ -178,6 +178,12 @@ fn plan_prints_ranked_candidates_and_writes_the_scene() {
         "{out}"
     );
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    assert!(
+        std::fs::read_to_string(tmp.path().join("plan.obj"))
+            .unwrap()
+            .lines()
+            .any(|l| l.starts_with("f "))
+    );
     let bad = lhgd()
         .args([
             "plan",
@@ -189,7 +195,7 @@ fn plan_prints_ranked_candidates_and_writes_the_scene() {
         .arg("--weights")
         .arg(repo_assets().join("weights/lhgd"))
         .arg("--out")
-        .arg(&png)
+        .arg(tmp.path())
         .output()
         .unwrap();
     assert!(!bad.status.success());
@@ -213,7 +219,7 @@ fn eval_quick_writes_every_table_with_computed_numbers_and_keeps_the_commentary(
         .args(["eval", "--quick", "--k", "4"])
         .arg("--assets")
         .arg(repo_assets())
-        .arg("--weights")
+        .arg("--models")
         .arg(repo_assets().join("weights"))
         .arg("--out")
         .arg(tmp.path().join("eval"))
@@ -300,7 +306,7 @@ fn eval_refuses_a_model_trained_on_a_held_out_mug() {
         .args(["eval", "--quick"])
         .arg("--assets")
         .arg(repo_assets())
-        .arg("--weights")
+        .arg("--models")
         .arg(tmp.path().join("weights"))
         .arg("--out")
         .arg(tmp.path().join("eval"))
@@ -312,4 +318,121 @@ fn eval_refuses_a_model_trained_on_a_held_out_mug() {
         err.contains("mug_unseen_000") && err.contains("holds out"),
         "{err}"
     );
+}
+
+/// The older spellings of the grammar fail before any work, naming the new one.
+#[test]
+fn old_spellings_are_refused_with_the_new_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("demo.png");
+    let cases: Vec<(Vec<std::ffi::OsString>, &str)> = vec![
+        (
+            vec!["demo".into(), "--out".into(), png.clone().into()],
+            "is a folder for every lhgd command",
+        ),
+        (
+            vec!["plan".into(), "--out".into(), tmp.path().join("p.obj").into()],
+            "is a folder for every lhgd command",
+        ),
+        (
+            vec![
+                "show-scene".into(),
+                "--obj".into(),
+                tmp.path().join("s.obj").into(),
+            ],
+            "--obj is a flag now",
+        ),
+        (
+            vec![
+                "eval".into(),
+                "--quick".into(),
+                "--weights".into(),
+                repo_assets().join("weights").into(),
+            ],
+            "takes their parent folder as --models",
+        ),
+        (
+            vec![
+                "plan".into(),
+                "--weights".into(),
+                repo_assets().join("weights").into(),
+            ],
+            "`--weights` is one model's folder: use --weights",
+        ),
+    ];
+    for (args, expected) in cases {
+        let run = lhgd()
+            .args(&args)
+            .arg("--assets")
+            .arg(repo_assets())
+            .current_dir(tmp.path())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success(), "{args:?} succeeded");
+        assert!(err.contains(expected), "{args:?}: {err}");
+    }
+    assert!(
+        !png.exists() && !tmp.path().join("eval").exists(),
+        "a refused command wrote nothing"
+    );
+}
+
+/// With no paths given, `assets` → `dataset` → `train` → `plan` chain in one
+/// folder: each command finds what the one before wrote, and the trained model
+/// folder carries its own instruction table.
+#[test]
+fn the_commands_chain_with_their_default_paths() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = lhgd().args(args).current_dir(tmp.path()).output().unwrap();
+        assert!(
+            out.status.success(),
+            "lhgd {args:?}:\n{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    run(&[
+        "assets",
+        "--train-mugs",
+        "1",
+        "--unseen-mugs",
+        "1",
+        "--out-of-family-mugs",
+        "1",
+    ]);
+    run(&[
+        "dataset",
+        "--demos",
+        "1",
+        "--samples-per-demo",
+        "1",
+        "--points",
+        "256",
+        "--quiet",
+    ]);
+    assert!(tmp.path().join("data/ds2/dataset.lhgd").is_file());
+    let table = repo_assets().join("weights/lhgd/language.json");
+    let trained = run(&[
+        "train",
+        "--epochs",
+        "1",
+        "--batch",
+        "4",
+        "--draws",
+        "1",
+        "--quiet",
+        "--language",
+        table.to_str().unwrap(),
+    ]);
+    let model = tmp.path().join("assets/weights/lhgd");
+    assert!(trained.contains("trained 1 epochs"), "{trained}");
+    for f in ["config.json", "model.bpk", "language.json"] {
+        assert!(model.join(f).is_file(), "no {f} in the trained model's folder");
+    }
+    let planned = run(&["plan", "--k", "2"]);
+    assert!(planned.contains("2 candidates"), "{planned}");
+    assert!(tmp.path().join("plan.png").is_file());
 }

@@ -232,6 +232,7 @@ fn held_out_mugs_can_reach_neither_a_dataset_nor_a_model() {
     let opts = lhgd::train::TrainOptions {
         data: vec![path],
         assets: Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets"),
+        language: Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/weights/lhgd/language.json"),
         out: dir.path().join("model"),
         kind: lhgd_engine::model::ModelKind::Diffusion,
         epochs: 1,

@@ -81,11 +81,20 @@ pub fn write_config(base: &str, dir: &Path, service: &str, overrides: &[(&str, &
     p
 }
 
+/// What the daemon's stderr reader reports.
+enum LogEvent {
+    /// The `ready` line was read.
+    Ready,
+    /// Its stderr closed: every line is in the log.
+    Closed,
+}
+
 /// A running daemon process and its collected stderr.
 pub struct DaemonProcess {
     pub child: Child,
     pub service: String,
     log: Arc<Mutex<Vec<String>>>,
+    events: mpsc::Receiver<LogEvent>,
 }
 
 impl DaemonProcess {
@@ -115,32 +124,40 @@ impl DaemonProcess {
                 let ready = line.contains(" ready") || line.contains("\"ready\"");
                 sink.lock().unwrap().push(line);
                 if ready {
-                    let _ = tx.send(());
+                    let _ = tx.send(LogEvent::Ready);
                 }
             }
+            let _ = tx.send(LogEvent::Closed);
         });
         let d = DaemonProcess {
             child,
             service: service.to_string(),
             log,
+            events: rx,
         };
-        Self::wait_ready(d, rx, Instant::now(), timeout)
+        Self::wait_ready(d, Instant::now(), timeout)
     }
 
-    fn wait_ready(
-        mut d: DaemonProcess,
-        rx: mpsc::Receiver<()>,
-        start: Instant,
-        timeout: Duration,
-    ) -> DaemonProcess {
-        loop {
-            if rx.recv_timeout(Duration::from_millis(100)).is_ok() {
-                return d;
+    fn wait_ready(mut d: DaemonProcess, start: Instant, timeout: Duration) -> DaemonProcess {
+        use wait_timeout::ChildExt;
+        match d.events.recv_timeout(timeout) {
+            Ok(LogEvent::Ready) => d,
+            // Stderr closed before `ready`: the daemon is exiting.
+            Ok(LogEvent::Closed) | Err(mpsc::RecvTimeoutError::Disconnected) => {
+                let left = timeout
+                    .saturating_sub(start.elapsed())
+                    .max(Duration::from_secs(5));
+                match d.child.wait_timeout(left).unwrap() {
+                    Some(status) => {
+                        panic!("daemon exited with {status} before ready:\n{}", d.log_text())
+                    }
+                    None => {
+                        let _ = d.child.kill();
+                        panic!("daemon closed stderr before ready:\n{}", d.log_text())
+                    }
+                }
             }
-            if let Ok(Some(status)) = d.child.try_wait() {
-                panic!("daemon exited with {status} before ready:\n{}", d.log_text());
-            }
-            if start.elapsed() > timeout {
+            Err(mpsc::RecvTimeoutError::Timeout) => {
                 let _ = d.child.kill();
                 panic!("daemon not ready after {timeout:?}:\n{}", d.log_text());
             }
@@ -167,19 +184,30 @@ impl DaemonProcess {
     }
 
     /// Waits ≤ `timeout` for the exit; kills and panics on a hang.
+    /// Returns once the log holds every line the daemon wrote.
     pub fn wait_exit(&mut self, timeout: Duration) -> ExitStatus {
+        use wait_timeout::ChildExt;
         let start = Instant::now();
+        let Some(status) = self.child.wait_timeout(timeout).unwrap() else {
+            let _ = self.child.kill();
+            panic!("daemon did not exit within {timeout:?}:\n{}", self.log_text());
+        };
+        // The reader ends at the end of stderr, which the exit closes.
+        let left = timeout
+            .saturating_sub(start.elapsed())
+            .max(Duration::from_secs(5));
+        let deadline = Instant::now() + left;
         loop {
-            if let Some(s) = self.child.try_wait().unwrap() {
-                // Let the reader thread take the last lines.
-                std::thread::sleep(Duration::from_millis(50));
-                return s;
+            match self
+                .events
+                .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+            {
+                Ok(LogEvent::Closed) | Err(mpsc::RecvTimeoutError::Disconnected) => return status,
+                Ok(LogEvent::Ready) => continue,
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    panic!("the daemon exited ({status}) but its stderr stayed open {left:?}")
+                }
             }
-            if start.elapsed() > timeout {
-                let _ = self.child.kill();
-                panic!("daemon did not exit within {timeout:?}:\n{}", self.log_text());
-            }
-            std::thread::sleep(Duration::from_millis(20));
         }
     }
 

@@ -24,7 +24,7 @@ fn sampler(lib: &AssetLibrary) -> Sampler {
 #[test]
 fn shipped_diffusion_model_threads_the_named_hook() {
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
-    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/lhgd/language.json")).unwrap();
     let s = sampler(&lib);
     let mug = lib.mug("mug_train_000").unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
@@ -67,7 +67,7 @@ fn shipped_diffusion_model_threads_the_named_hook() {
 #[test]
 fn same_seed_same_poses_and_batch_mates_do_not_matter() {
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
-    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/lhgd/language.json")).unwrap();
     let s = sampler(&lib);
     let mug = lib.mug("mug_unseen_000").unwrap();
     let cloud = mug.sample_cloud(700, &mut rand_chacha::ChaCha8Rng::seed_from_u64(2));
@@ -111,7 +111,7 @@ fn bad_weights_and_clouds_are_clear_errors() {
 
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
     let s = sampler(&lib);
-    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/lhgd/language.json")).unwrap();
     let emb = table.get("higher").unwrap();
     let mut cloud = vec![Vec3::new(0.01, 0.0, 0.02); 600];
     cloud[5].y = f32::NAN;
@@ -143,7 +143,7 @@ fn the_folded_step_matches_the_burn_network_on_the_shipped_weights() {
     use burn::prelude::Tensor;
     use lhgd_engine::model::infer::Scratch;
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
-    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/lhgd/language.json")).unwrap();
     let s = sampler(&lib);
     let mug = lib.mug("mug_unseen_003").unwrap();
     let cloud = mug.sample_cloud(900, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
@@ -196,7 +196,7 @@ fn the_folded_step_matches_the_burn_network_on_the_shipped_weights() {
 #[test]
 fn poses_do_not_depend_on_the_thread_count() {
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
-    let table = EmbeddingTable::load(&committed_assets().join("weights/language.json")).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/lhgd/language.json")).unwrap();
     let s = sampler(&lib);
     let mug = lib.mug("mug_unseen_001").unwrap();
     let cloud = mug.sample_cloud(800, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3));

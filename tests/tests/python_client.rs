@@ -1,6 +1,7 @@
 //! The Python example speaks the documented wire layout to a real daemon.
-//! Needs `LHGD_PYTHON` (a Python with the iceoryx2 0.10 bindings and NumPy);
-//! `.ci/run` provides one.
+//! Needs `LHGD_PYTHON` (a Python with the iceoryx2 0.10 bindings and NumPy)
+//! when the tests are built; `.ci/run` provides one. Built without it, the
+//! tests are ignored (`build.rs`), so the runner's summary counts them as skipped.
 
 use std::path::Path;
 use std::time::Duration;
@@ -10,12 +11,14 @@ use lhgd_tests::{repo_root, wire_md_table};
 
 /// Runs `examples/python/<script>` with `args` against a fresh daemon on its
 /// own service (appended as `--service`), stops the daemon cleanly, and returns
-/// the script's stdout; `None` (after saying "skipped") without `LHGD_PYTHON`.
-fn run_python(tag: &str, script: &str, args: &[&str]) -> Option<String> {
-    let Ok(python) = std::env::var("LHGD_PYTHON") else {
-        eprintln!("skipped: set LHGD_PYTHON to a Python with `iceoryx2==0.10.0` and numpy");
-        return None;
-    };
+/// the script's stdout. The Python is `LHGD_PYTHON` at run time, else the one
+/// the tests were built with.
+fn run_python(tag: &str, script: &str, args: &[&str]) -> String {
+    let python = std::env::var("LHGD_PYTHON")
+        .ok()
+        .filter(|p| !p.is_empty())
+        .or(option_env!("LHGD_PYTHON").map(str::to_owned))
+        .expect("LHGD_PYTHON names a Python with `iceoryx2==0.10.0` and numpy");
     let dir = tempfile::tempdir().unwrap();
     let service = unique_service(tag);
     let config = small_config(dir.path(), &service, &[]);
@@ -37,18 +40,17 @@ fn run_python(tag: &str, script: &str, args: &[&str]) -> Option<String> {
     assert!(out.status.success(), "{stdout}\n{stderr}");
     d.signal("TERM");
     assert!(d.wait_exit(Duration::from_secs(20)).success());
-    Some(stdout)
+    stdout
 }
 
 #[test]
+#[cfg_attr(not(lhgd_python), ignore = "LHGD_PYTHON was unset at build time")]
 fn the_python_example_gets_ranked_goal_poses() {
-    let Some(stdout) = run_python(
+    let stdout = run_python(
         "python",
         "hang_mug.py",
         &["--k", "4", "--cycles", "2", "--points", "512"],
-    ) else {
-        return;
-    };
+    );
     for cycle in 0..2 {
         assert!(
             stdout.contains(&format!("cycle {cycle}: 4 candidates, hook higher")),
@@ -59,10 +61,9 @@ fn the_python_example_gets_ranked_goal_poses() {
 }
 
 #[test]
+#[cfg_attr(not(lhgd_python), ignore = "LHGD_PYTHON was unset at build time")]
 fn the_python_client_gets_every_documented_status() {
-    let Some(stdout) = run_python("pyerr", "wire_errors.py", &[]) else {
-        return;
-    };
+    let stdout = run_python("pyerr", "wire_errors.py", &[]);
     let documented = wire_md_table("### Which request gets which status");
     let answered: Vec<serde_json::Value> = stdout
         .lines()

@@ -72,6 +72,7 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
     // cycling through every case of `Malformation` (finite extremes, unknown
     // listener ids, past deadlines, unestimable poses included). Client B,
     // at the same time: only valid requests, batched with A's.
+    let started = std::time::Instant::now();
     let (poison, valid) = std::thread::scope(|s| {
         let poison = s.spawn(|| {
             run_client(
@@ -120,6 +121,7 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
     assert_eq!(v["ok"], 100, "the valid client got a non-Ok answer: {v}");
     assert_eq!(v["invalid"], 0, "{v}");
     let log = stop(d);
+    let seconds = started.elapsed().as_secs() + 1;
     // The daemon's counters equal the answers the clients received, per status.
     let mut received: std::collections::BTreeMap<String, u64> = p["statuses"]
         .as_object()
@@ -134,9 +136,15 @@ fn a_poisoning_client_never_fails_another_clients_requests_and_every_answer_is_c
         "daemon counters vs answers received"
     );
     assert!(!received.contains_key("Internal"), "{received:?}");
-    // Rejections are logged rate-limited, not one line each.
-    let lines = log.lines().filter(|l| l.contains("rejected:")).count();
-    assert!(lines < 2000, "{lines} rejection lines for 10 000 rejections");
+    // Rejections are logged rate-limited — at most one line per status and
+    // second the run lasted (on a slow machine that is more lines, never one
+    // per rejection) — not one line each.
+    let lines = log.lines().filter(|l| l.contains("rejected:")).count() as u64;
+    let statuses = received.len() as u64 - 1;
+    assert!(
+        lines <= statuses * (seconds + 1) && lines < 10_000,
+        "{lines} rejection lines for 10 000 rejections of {statuses} statuses in {seconds} s"
+    );
     assert!(log.contains("\"received\":10300"), "{log}");
 }
 

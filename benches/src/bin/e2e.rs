@@ -397,8 +397,11 @@ fn plot(rows: &[Row], path: &Path) {
             (r.path == "iceoryx2" && r.k == 32 && r.points == 1024).then_some(r.clients as f64)
         })],
     };
-    let a = by_k.render(640, 360);
-    let b = by_clients.render(640, 360);
+    let render = |c: &Chart| {
+        c.render(640, 360)
+            .unwrap_or_else(|e| panic!("rendering {}: {e:#}", c.title))
+    };
+    let (a, b) = (render(&by_k), render(&by_clients));
     let mut img = image::RgbImage::new(1280, 360);
     image::imageops::replace(&mut img, &a, 0, 0);
     image::imageops::replace(&mut img, &b, 640, 0);

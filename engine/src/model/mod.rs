@@ -57,6 +57,10 @@ pub struct TrainedConfig {
 /// File names inside a weights folder.
 pub const CONFIG_FILE: &str = "config.json";
 pub const RECORD_FILE: &str = "model.bpk";
+/// The instruction-embedding table a model was trained with, stored beside its
+/// weights: the sentence encoder is part of the model, so a model folder is
+/// complete on its own (`lhgd train` copies the table into it).
+pub const LANGUAGE_FILE: &str = "language.json";
 
 /// Why weights cannot be used.
 #[derive(Debug, thiserror::Error)]

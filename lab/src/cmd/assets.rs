@@ -1,16 +1,40 @@
 //! `lhgd assets`: generate the procedural mugs and racks and write them.
 
-use std::path::Path;
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::scene::library::{
+    DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_SEED, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS,
+};
 
 use crate::table;
 
-/// Generate `train` + `unseen` + `out_of_family` mugs and the five racks from
-/// `seed`, write them under `out`, and return the summary table.
-pub fn run(out: &Path, seed: u64, train: usize, unseen: usize, out_of_family: usize) -> Result<String> {
-    let lib = AssetLibrary::generate(seed, train, unseen, out_of_family).context("generating assets")?;
+/// `lhgd assets` flags.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output folder.
+    #[arg(long, default_value = "assets")]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+    /// Training mugs, drawn from the broad procedural family.
+    #[arg(long, default_value_t = DEFAULT_TRAIN_MUGS)]
+    pub train_mugs: usize,
+    /// Unseen instances of the same family (held out: never trained on).
+    #[arg(long, default_value_t = DEFAULT_UNSEEN_MUGS)]
+    pub unseen_mugs: usize,
+    /// Out-of-family mugs from regions outside the family (held out, reported apart).
+    #[arg(long, default_value_t = DEFAULT_OUT_OF_FAMILY_MUGS)]
+    pub out_of_family_mugs: usize,
+}
+
+/// Generate the training, unseen and out-of-family mugs and the five racks
+/// from the seed, write them under `--out`, and return the summary table.
+pub fn run(a: &Args) -> Result<String> {
+    let (out, seed) = (&a.out, a.seed);
+    let lib = AssetLibrary::generate(seed, a.train_mugs, a.unseen_mugs, a.out_of_family_mugs)
+        .context("generating assets")?;
     let files = lib
         .write(out)
         .with_context(|| format!("writing assets to {}", out.display()))?;

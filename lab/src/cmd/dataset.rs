@@ -1,25 +1,86 @@
 //! `lhgd dataset`: write `dataset.lhgd` + `summary.json` and print the per-hook table.
 
-use std::path::Path;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
 use lhgd_engine::scene::AssetLibrary;
 
-use crate::dataset::demos::DemoParams;
+use super::{fraction, out_file};
+use crate::dataset::demos::{DemoParams, Variant};
 use crate::dataset::file::Dataset;
 use crate::dataset::generate;
 use crate::dataset::samples::CloudOptions;
 use crate::table;
 
-pub struct Options<'a> {
-    pub assets: &'a Path,
-    pub out: &'a Path,
-    pub params: DemoParams,
+/// `lhgd dataset` flags.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long, default_value = "assets")]
+    pub assets: PathBuf,
+    /// Output folder (default: `data/<variant>`, where `lhgd train` looks).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Demonstrations kept per (mug, hook); the paper uses 5.
+    #[arg(long, default_value_t = 5)]
+    pub demos: usize,
+    /// Dataset 2 (both hanging sides, what the shipped model is trained on) or
+    /// Dataset 1 (one side per hook).
+    #[arg(long, value_enum, default_value = "ds2")]
+    pub variant: Variant,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Training samples (random scenes) per demonstration.
+    #[arg(long, default_value_t = 8)]
     pub samples_per_demo: usize,
-    pub cloud: CloudOptions,
+    /// Points per observed mug cloud.
+    #[arg(long, default_value_t = 1024)]
+    pub points: usize,
+    /// Gaussian sensor noise on the cloud (m).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise_std: f32,
+    /// Every cloud is one depth camera's view (ray cast, self-occluded),
+    /// as a user's sensor sees the mug; same as `--single-view-fraction 1`.
+    #[arg(long)]
+    pub partial_view: bool,
+    /// Fraction of clouds that are a single camera view; the rest are the
+    /// whole surface (a mix for training).
+    #[arg(long, value_parser = fraction, conflicts_with = "partial_view")]
+    pub single_view_fraction: Option<f32>,
+    /// Fraction of flying-pixel outliers in a single view.
+    #[arg(long, default_value_t = 0.0, value_parser = fraction)]
+    pub outliers: f32,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
     pub quiet: bool,
+}
+
+impl Args {
+    /// The output folder: `--out`, else `data/<variant>`.
+    pub fn out(&self) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("data").join(self.variant.folder_name()))
+    }
+
+    pub fn params(&self) -> DemoParams {
+        DemoParams::new(self.demos, self.variant, self.seed)
+    }
+
+    pub fn cloud(&self) -> CloudOptions {
+        CloudOptions {
+            points: self.points,
+            noise_std: self.noise_std,
+            single_view: self
+                .single_view_fraction
+                .unwrap_or(if self.partial_view { 1.0 } else { 0.0 }),
+            outliers: self.outliers,
+        }
+    }
 }
 
 /// Per-hook aggregation of the pair reports (over all mugs).
@@ -75,18 +136,29 @@ pub fn hook_table(d: &Dataset) -> String {
     table::format(&rows)
 }
 
-pub fn run(opts: &Options<'_>) -> Result<String> {
-    let lib = AssetLibrary::load(opts.assets).context("loading assets")?;
-    std::fs::create_dir_all(opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+pub fn run(opts: &Args) -> Result<String> {
+    if let Some(n) = opts.threads {
+        // Fails only when the global pool exists already, which cannot happen
+        // before the first parallel job of this process.
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
+    }
+    let out = opts.out();
+    let file = out_file(&out, "dataset", "dataset.lhgd")?;
+    let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
     let progress = if opts.quiet {
         ProgressBar::hidden()
     } else {
         ProgressBar::new(0)
     };
     let start = Instant::now();
-    let d = generate(&lib, &opts.params, opts.samples_per_demo, &opts.cloud, &progress);
+    let d = generate(
+        &lib,
+        &opts.params(),
+        opts.samples_per_demo,
+        &opts.cloud(),
+        &progress,
+    );
     let secs = start.elapsed().as_secs_f64();
-    let file = opts.out.join("dataset.lhgd");
     d.write(&file)?;
     let summary = serde_json::json!({
         "variant": d.variant,
@@ -100,7 +172,7 @@ pub fn run(opts: &Options<'_>) -> Result<String> {
         "threads": rayon::current_num_threads(),
         "pairs": d.reports,
     });
-    let summary_path = opts.out.join("summary.json");
+    let summary_path = out.join("summary.json");
     std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("writing {}", summary_path.display()))?;
     let tried: usize = d.reports.iter().map(|r| r.tried).sum();

@@ -4,43 +4,67 @@
 //! at a random pose in front of a randomly placed rack, checks each answer with
 //! the success test and the physics drop test, and renders the best candidates.
 
-use std::path::Path;
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use burn::prelude::Device;
-use lhgd_engine::geometry::{Rot, Vec3, pose, random_rotation};
 use lhgd_engine::language::sentence;
 use lhgd_engine::pipeline::{GoalQuery, Instruction, Pipeline, PipelineConfig};
 use lhgd_engine::scene::mesh::TriMesh;
 use lhgd_engine::scene::success::verdict;
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::{ModelArgs, out_file};
+use crate::dataset::samples::{CloudOptions, Placement, RandomScene};
 use crate::physics::drop_test;
 use crate::render::{Camera, Drawable, PALETTE, RACK_GREY, render, tile};
 use crate::table;
 
-pub struct Options<'a> {
-    pub assets: &'a Path,
-    pub weights: &'a Path,
-    pub mug: &'a str,
+/// The demo's scene: the rack anywhere on the table, the mug held at one spot
+/// beside it in a random orientation, seen whole (a fused scan: `CloudOptions::default`).
+pub const DEMO_PLACEMENT: Placement = Placement {
+    rack_yaw: (-3.1, 3.1),
+    rack_x: (0.4, 0.8),
+    rack_y: (-0.3, 0.3),
+    mug_x: (0.3, 0.3),
+    mug_y: (-0.3, -0.3),
+    mug_z: (0.2, 0.2),
+};
+
+/// `lhgd demo` flags.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[arg(long, default_value = "mug_unseen_000")]
+    pub mug: String,
+    #[arg(long, default_value_t = 32)]
     pub k: usize,
+    /// Reverse-diffusion steps (default: as trained).
+    #[arg(long)]
     pub steps: Option<usize>,
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    pub out_png: &'a Path,
-    /// Treat the mug as unknown (GDC on its completed cloud instead of its mesh).
+    /// Output folder; the picture is `demo.png` in it.
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    /// Treat the mug as unknown: collision checks on its completed cloud
+    /// (body of revolution + mirrored handle) instead of its mesh.
+    #[arg(long)]
     pub unknown_mug: bool,
 }
 
-pub fn run(o: &Options<'_>) -> Result<String> {
+pub fn run(o: &Args) -> Result<String> {
+    let out_png = out_file(&o.out, "demo", "demo.png")?;
     let cfg = PipelineConfig {
         steps: o.steps,
-        ..PipelineConfig::defaults(o.assets.to_path_buf(), o.weights.to_path_buf())
+        ..PipelineConfig::defaults(o.model.assets.clone(), o.model.weights()?.to_path_buf())
     };
     let t = std::time::Instant::now();
     let p = Pipeline::load(cfg, &Device::flex()).context("loading the pipeline")?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
-    let mug = p.assets.mug(o.mug)?;
+    let mug = p.assets.mug(&o.mug)?;
     let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
     let mut rows = vec![
         [
@@ -60,16 +84,11 @@ pub fn run(o: &Options<'_>) -> Result<String> {
     let mut ok_top1 = 0;
     let mut asked = 0;
     for rack in &p.assets.racks {
-        let rack_pose = pose(
-            Rot::from_rotation_z(rng.random_range(-3.1..3.1)),
-            Vec3::new(rng.random_range(0.4..0.8), rng.random_range(-0.3..0.3), 0.0),
-        );
-        let mug_pose = pose(random_rotation(&mut rng), Vec3::new(0.3, -0.3, 0.2));
-        let cloud: Vec<Vec3> = mug
-            .sample_cloud(1024, &mut rng)
-            .into_iter()
-            .map(|q| mug_pose.transform_point(q))
-            .collect();
+        let RandomScene {
+            rack_pose,
+            mug_pose,
+            cloud,
+        } = RandomScene::draw(mug, &DEMO_PLACEMENT, &CloudOptions::default(), &mut rng);
         let mut instructions: Vec<String> = rack.hooks.iter().map(|h| sentence(&h.label)).collect();
         instructions.push(sentence("arbitrary"));
         if rack.meta.id == "rack_height" {
@@ -151,8 +170,8 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         panels.push(render(&items, &Camera::default(), 420, 420));
     }
     tile(&panels, 3)
-        .save(o.out_png)
-        .with_context(|| format!("writing {}", o.out_png.display()))?;
+        .save(&out_png)
+        .with_context(|| format!("writing {}", out_png.display()))?;
     Ok(format!(
         "pipeline loaded in {load_ms:.0} ms; mug {} ({}), K = {}\n{}\ntop-1 success on the named hook: {ok_top1}/{asked}\nwrote {} (top-1 goal of each hook instruction)\n",
         o.mug,
@@ -163,6 +182,6 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         },
         o.k,
         table::format(&rows),
-        o.out_png.display()
+        out_png.display()
     ))
 }

@@ -22,9 +22,7 @@ use anyhow::{Context, Result, bail};
 use burn::prelude::Device;
 use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
 use lhgd_engine::gdc::GdcParams;
-use lhgd_engine::geometry::{
-    Pose, Rot, Vec3, compose, geodesic_deg, inverse, pose, pose_from_array, random_rotation, so3_exp,
-};
+use lhgd_engine::geometry::{Pose, Vec3, compose, geodesic_deg, inverse, pose, pose_from_array, so3_exp};
 use lhgd_engine::language::{ARBITRARY, sentence};
 use lhgd_engine::pipeline::{Candidate, GoalQuery, Instruction, Pipeline, PipelineConfig};
 use lhgd_engine::scene::mug::MugSplit;
@@ -36,26 +34,61 @@ use rayon::prelude::*;
 use serde_json::{Value, json};
 
 use crate::dataset::demos::{DemoParams, Variant, demos_for_pair, pair_rng};
-use crate::dataset::samples::{CloudOptions, observe};
+use crate::dataset::samples::{CloudOptions, Placement, RandomScene};
 use crate::judge::{MeshSolid, clear_by, penetration};
 use crate::physics::drop_test;
 use crate::plot::{Chart, Series};
 
-pub struct Options<'a> {
-    pub assets: &'a Path,
-    /// Folder with `lhgd/`, `lhgd_ds1/`, `regression/` (and, where trained,
-    /// `lhgd_nolang/`, `regression_ds1/`).
-    pub weights: &'a Path,
+/// Where a trial puts the rack and the true mug: the rack as in training, the
+/// mug in one quadrant beside it (a part of the training range).
+pub const EVAL_PLACEMENT: Placement = Placement {
+    rack_yaw: (-3.1, 3.1),
+    rack_x: (0.4, 0.8),
+    rack_y: (-0.3, 0.3),
+    mug_x: (0.2, 0.4),
+    mug_y: (-0.4, -0.2),
+    mug_z: (0.05, 0.25),
+};
+
+/// `lhgd eval` flags.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long, default_value = "assets")]
+    pub assets: PathBuf,
+    /// The folder of the models compared: `lhgd/`, `lhgd_ds1/`, `regression/`
+    /// (and, where trained, `lhgd_nolang/`, `regression_ds1/`).
+    #[arg(long, default_value = "assets/weights")]
+    pub models: PathBuf,
+    /// Refused: `--weights` is one model's folder; eval takes `--models`.
+    #[arg(long, hide = true)]
+    pub weights: Option<PathBuf>,
+    /// Trials per (mug, rack, instruction) combination.
+    #[arg(long, default_value_t = 10)]
     pub trials: usize,
+    #[arg(long, default_value_t = 8)]
     pub k: usize,
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// One rack, one seen and one unseen mug, 1 trial each: minutes, same code.
+    #[arg(long)]
     pub quick: bool,
-    /// Experiments to run (`settings,table1,table2,table3,fig9`); empty = all.
+    /// Comma-separated subset: settings,table1,table2,table3,fig9.
+    #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
-    pub out: &'a Path,
-    /// Also write the report here (e.g. the repository's `EVAL.md`), keeping
-    /// that file's commentary section.
-    pub report: Option<&'a Path>,
+    /// Output folder: EVAL.md, eval.json, fig9.png.
+    #[arg(long, default_value = "eval")]
+    pub out: PathBuf,
+    /// Also write the report to this file (e.g. EVAL.md), keeping its
+    /// section headed "## Commentary (kept by `lhgd eval`)".
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+impl Args {
+    /// Trials per combination: one under `--quick`.
+    fn trials(&self) -> usize {
+        if self.quick { 1 } else { self.trials }
+    }
 }
 
 /// The heading that starts the part of a report `lhgd eval` keeps: everything
@@ -441,22 +474,11 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         };
     };
     let mut rng = ChaCha8Rng::seed_from_u64(t.seed);
-    let rack_pose = pose(
-        Rot::from_rotation_z(rng.random_range(-3.1..3.1)),
-        Vec3::new(rng.random_range(0.4..0.8), rng.random_range(-0.3..0.3), 0.0),
-    );
-    let true_pose = pose(
-        random_rotation(&mut rng),
-        Vec3::new(
-            rng.random_range(0.2..0.4),
-            rng.random_range(-0.4..-0.2),
-            rng.random_range(0.05..0.25),
-        ),
-    );
-    let cloud: Vec<Vec3> = observe(mug, &true_pose, &t.setting.cloud_options(), &mut rng)
-        .into_iter()
-        .map(Vec3::from_array)
-        .collect();
+    let RandomScene {
+        rack_pose,
+        mug_pose: true_pose,
+        cloud,
+    } = RandomScene::draw(mug, &EVAL_PLACEMENT, &t.setting.cloud_options(), &mut rng);
     let handle_seen = crate::judge::handle_seen(
         mug,
         &cloud
@@ -670,109 +692,106 @@ fn kept_commentary(path: &Path) -> Option<String> {
     text.find(COMMENTARY).map(|i| text[i..].to_string())
 }
 
-pub fn run(o: &Options<'_>) -> Result<String> {
-    let started = Instant::now();
-    let want = |name: &str| o.only.is_empty() || o.only.iter().any(|x| x == name);
-    let library = AssetLibrary::load(o.assets).context("loading assets")?;
-    let take = |split: MugSplit, n: usize| -> Vec<&Mug> { library.split(split).take(n).collect() };
-    // Seen mugs: a sample of the training split (it holds hundreds).
-    let (seen, unseen, ood, racks): (Vec<&Mug>, Vec<&Mug>, Vec<&Mug>, Vec<&Rack>) = if o.quick {
-        (
-            take(MugSplit::Train, 1),
-            take(MugSplit::Unseen, 1),
-            take(MugSplit::OutOfFamily, 1),
-            vec![library.rack("rack_height")?],
-        )
-    } else {
-        (
-            take(MugSplit::Train, 10),
-            take(MugSplit::Unseen, usize::MAX),
-            take(MugSplit::OutOfFamily, usize::MAX),
-            library.racks.iter().collect(),
-        )
-    };
-    if unseen.is_empty() || ood.is_empty() || seen.is_empty() {
-        bail!(
-            "{}: the evaluation needs training, unseen and out-of-family mugs; regenerate with `lhgd assets`",
-            o.assets.display()
-        );
-    }
-    let fig9_mugs: Vec<&Mug> = unseen.iter().take(4).copied().collect();
-    let held_out: Vec<&Mug> = unseen.iter().chain(&ood).copied().collect();
-    let all: Vec<&Mug> = seen.iter().chain(&held_out).copied().collect();
-    let gdc = GdcParams::default();
-    let mut models = Vec::new();
-    let mut model = |name: &str| -> Result<Option<Pipeline>> {
-        let dir = o.weights.join(name);
-        if !dir.join("config.json").exists() {
-            return Ok(None);
-        }
-        models.push(provenance(&dir, &library, &held_out)?);
-        load(o.assets, &dir, gdc.clone()).map(Some)
-    };
-    let lhgd = model("lhgd")?.with_context(|| format!("{}/lhgd: no model", o.weights.display()))?;
-    let regression = model("regression")?;
-    let ds1 = model("lhgd_ds1")?;
-    let regression_ds1 = model("regression_ds1")?;
-    let nolang = model("lhgd_nolang")?;
-    eprintln!(
-        "physics demos (ground truth of ε_R, ε_t) and mesh judges for {} mugs × {} racks …",
-        all.len(),
-        racks.len()
-    );
-    let demos = Demos::build(&library, &all, &racks, o.seed);
-    let judges = Judges::build(&all, &racks);
+/// One experiment's part of the report: its Markdown and its JSON rows.
+struct Section {
+    markdown: String,
+    json: Vec<Value>,
+}
 
-    let mut json_out = serde_json::Map::new();
-    let trials_for =
-        |mugs: &[&Mug], racks: &[&Rack], sentences: &Sentences<'_>, base: u64, setting: Setting| {
-            let mut v = Vec::new();
-            for (mi, m) in mugs.iter().enumerate() {
-                for (ri, r) in racks.iter().enumerate() {
-                    for (si, (instruction, said, hook)) in sentences(r).into_iter().enumerate() {
-                        for i in 0..o.trials {
-                            v.push(Trial {
-                                mug: m.meta.id.clone(),
-                                rack: r.meta.id.clone(),
-                                instruction: instruction.clone(),
-                                said: said.clone(),
-                                hook,
-                                seed: o.seed * 1_000_003
-                                    + base
-                                    + ((mi * 97 + ri) * 31 + si) as u64 * 1000
-                                    + i as u64,
-                                setting,
-                            });
-                        }
+/// What every experiment shares: the flags, the mugs and racks under test, the
+/// models, the physics ground truth and the mesh judges. Each experiment is a
+/// method returning its [`Section`]; `run` picks them (`--only`) and writes the report.
+struct Bench<'a> {
+    o: &'a Args,
+    library: &'a AssetLibrary,
+    seen: Vec<&'a Mug>,
+    unseen: Vec<&'a Mug>,
+    ood: Vec<&'a Mug>,
+    /// The unseen instances Fig. 9 sweeps t_c over.
+    fig9_mugs: Vec<&'a Mug>,
+    racks: Vec<&'a Rack>,
+    gdc: GdcParams,
+    lhgd: Pipeline,
+    regression: Option<Pipeline>,
+    ds1: Option<Pipeline>,
+    regression_ds1: Option<Pipeline>,
+    nolang: Option<Pipeline>,
+    demos: Demos,
+    judges: Judges,
+}
+
+/// The sentence naming `label`, as a case of an experiment.
+fn text(label: &str, hook: Option<usize>) -> Case {
+    let s = sentence(label);
+    (Instruction::Text(s.clone()), s, hook)
+}
+
+/// "arbitrary" on any rack (Table I).
+fn arbitrary(_: &Rack) -> Vec<Case> {
+    vec![text(ARBITRARY, None)]
+}
+
+/// Each hook of the rack named in turn.
+fn each_hook(r: &Rack) -> Vec<Case> {
+    r.hooks
+        .iter()
+        .enumerate()
+        .map(|(h, hk)| text(&hk.label, Some(h)))
+        .collect()
+}
+
+impl Bench<'_> {
+    /// The trials of `sentences` over `mugs` × `racks`, `--trials` each, every
+    /// one with its own seed (from `--seed`, `base` and its position).
+    fn trials_for(
+        &self,
+        mugs: &[&Mug],
+        racks: &[&Rack],
+        sentences: &Sentences<'_>,
+        base: u64,
+        setting: Setting,
+    ) -> Vec<Trial> {
+        let o = self.o;
+        let mut v = Vec::new();
+        for (mi, m) in mugs.iter().enumerate() {
+            for (ri, r) in racks.iter().enumerate() {
+                for (si, (instruction, said, hook)) in sentences(r).into_iter().enumerate() {
+                    for i in 0..o.trials() {
+                        v.push(Trial {
+                            mug: m.meta.id.clone(),
+                            rack: r.meta.id.clone(),
+                            instruction: instruction.clone(),
+                            said: said.clone(),
+                            hook,
+                            seed: o.seed * 1_000_003
+                                + base
+                                + ((mi * 97 + ri) * 31 + si) as u64 * 1000
+                                + i as u64,
+                            setting,
+                        });
                     }
                 }
             }
-            v
-        };
-    let text = |label: &str, hook: Option<usize>| {
-        let s = sentence(label);
-        (Instruction::Text(s.clone()), s, hook)
-    };
-    let arbitrary = |_: &Rack| vec![text(ARBITRARY, None)];
-    let each_hook = |r: &Rack| {
-        r.hooks
-            .iter()
-            .enumerate()
-            .map(|(h, hk)| text(&hk.label, Some(h)))
-            .collect::<Vec<_>>()
-    };
-    let run = |p: &Pipeline, t: &[Trial], what: &str| {
-        summarise(what, &run_trials(p, &judges, &demos, t, o.k, what))
-    };
-    let mut body = String::new();
+        }
+        v
+    }
 
-    if want("settings") {
+    /// Runs `trials` on `p` and summarises them as one row.
+    fn run(&self, p: &Pipeline, trials: &[Trial], what: &str) -> Row {
+        summarise(
+            what,
+            &run_trials(p, &self.judges, &self.demos, trials, self.o.k, what),
+        )
+    }
+
+    fn settings(&self) -> Result<Section> {
+        let mut body = String::new();
         let p8 = load(
-            o.assets,
-            &o.weights.join("lhgd"),
+            &self.o.assets,
+            &self.o.models.join("lhgd"),
             GdcParams {
                 proposals: 8,
-                ..gdc.clone()
+                ..self.gdc.clone()
             },
         )?;
         let s = |cloud, given, known_mesh| Setting {
@@ -790,11 +809,14 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         ];
         let mut js = Vec::new();
         body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples; *handle in view* = the trials whose cloud shows the handle (≥ 10 points on the free part of its tube, from the true geometry: `judge::handle_seen`), and SR_total among those and among the others — a camera behind the mug shows no handle to thread. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
-        for (split, mugs) in [("unseen instances", &unseen), ("out-of-family mugs", &ood)] {
+        for (split, mugs) in [
+            ("unseen instances", &self.unseen),
+            ("out-of-family mugs", &self.ood),
+        ] {
             let mut rows = Vec::new();
             let mut flag_rows = Vec::new();
             for (i, &(setting, proposals)) in settings.iter().enumerate() {
-                let t = trials_for(mugs, &racks, &each_hook, 10 + i as u64, setting);
+                let t = self.trials_for(mugs, &self.racks, &each_hook, 10 + i as u64, setting);
                 let mut label = setting.label();
                 if proposals {
                     label += ", P = 8 GDC proposals";
@@ -802,8 +824,8 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                 if i == 0 {
                     label = format!("**{label} (primary)**");
                 }
-                let r = run(
-                    if proposals { &p8 } else { &lhgd },
+                let r = self.run(
+                    if proposals { &p8 } else { &self.lhgd },
                     &t,
                     &format!("{split}: {}", setting.label()),
                 );
@@ -842,7 +864,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             body += &format!(
                 "### {split} ({} mugs × {} racks × each hook)\n\n",
                 mugs.len(),
-                racks.len()
+                self.racks.len()
             );
             body += &md_table(
                 &[
@@ -875,18 +897,26 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             );
             body += "\n";
         }
-        json_out.insert("settings".into(), Value::Array(js));
+        Ok(Section {
+            markdown: body,
+            json: js,
+        })
     }
 
-    if want("table1") {
+    fn table1(&self) -> Result<Section> {
+        let mut body = String::new();
         let mut rows = Vec::new();
         let mut js = Vec::new();
         let mut modes = String::new();
-        let splits = [("seen", &seen), ("unseen", &unseen), ("out of family", &ood)];
+        let splits = [
+            ("seen", &self.seen),
+            ("unseen", &self.unseen),
+            ("out of family", &self.ood),
+        ];
         for (name, p) in [
-            ("LHGD (with language condition)", Some(&lhgd)),
-            ("regression baseline (TAX-Pose-like)", regression.as_ref()),
-            ("LHGD (without language condition)", nolang.as_ref()),
+            ("LHGD (with language condition)", Some(&self.lhgd)),
+            ("regression baseline (TAX-Pose-like)", self.regression.as_ref()),
+            ("LHGD (without language condition)", self.nolang.as_ref()),
         ] {
             let Some(p) = p else {
                 rows.push(vec![
@@ -899,8 +929,8 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             };
             let mut cells = vec![name.to_string()];
             for (set, mugs) in splits {
-                let t = trials_for(mugs, &racks, &arbitrary, 1, USER);
-                let r = run(p, &t, &format!("table1 {name}, {set}"));
+                let t = self.trials_for(mugs, &self.racks, &arbitrary, 1, USER);
+                let r = self.run(p, &t, &format!("table1 {name}, {set}"));
                 cells.push(format!(
                     "{} ({} nt, {} drop)",
                     pct_ci(&r),
@@ -927,32 +957,36 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         body += "\nWhere the top answers went (hook index, hanging side), so a collapse onto one mode would show:\n\n";
         body += &modes;
         body += "\n";
-        json_out.insert("table1".into(), Value::Array(js));
+        Ok(Section {
+            markdown: body,
+            json: js,
+        })
     }
 
-    if want("table2") {
-        let t = trials_for(&unseen, &racks, &each_hook, 2, USER);
+    fn table2(&self) -> Result<Section> {
+        let mut body = String::new();
+        let t = self.trials_for(&self.unseen, &self.racks, &each_hook, 2, USER);
         let mut rows = Vec::new();
         let mut js = Vec::new();
         for (name, p, paper) in [
             (
                 "LHGD (Dataset 1)",
-                ds1.as_ref(),
+                self.ds1.as_ref(),
                 "29.2 % / 94.0 % / 23.36 / 0.0072",
             ),
             (
                 "LHGD (Dataset 2)",
-                Some(&lhgd),
+                Some(&self.lhgd),
                 "33.6 % / 92.8 % / 22.12 / 0.0094",
             ),
             (
                 "regression (Dataset 1)",
-                regression_ds1.as_ref(),
+                self.regression_ds1.as_ref(),
                 "TAX-Pose DS1: 2.8 % / – / 56.84 / 0.0093",
             ),
             (
                 "regression (Dataset 2)",
-                regression.as_ref(),
+                self.regression.as_ref(),
                 "TAX-Pose DS2: 31.2 % / – / 16.94 / 0.0080",
             ),
         ] {
@@ -960,7 +994,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                 rows.push(vec![name.into(), "not run: no weights in this folder".into()]);
                 continue;
             };
-            let r = run(p, &t, name);
+            let r = self.run(p, &t, name);
             rows.push(vec![
                 name.into(),
                 pct(r.sr_nt),
@@ -988,11 +1022,15 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             &rows,
         );
         body += "\n";
-        json_out.insert("table2".into(), Value::Array(js));
+        Ok(Section {
+            markdown: body,
+            json: js,
+        })
     }
 
-    if want("table3") {
-        let height = library.rack("rack_height")?;
+    fn table3(&self) -> Result<Section> {
+        let mut body = String::new();
+        let height = self.library.rack("rack_height")?;
         let mut rows = Vec::new();
         let mut js = Vec::new();
         let paper = ["99.2 % / 5.85 / 51.6 %", "97.6 % / 3.19 / 60.8 %"];
@@ -1003,7 +1041,8 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         }
         // The parser bypassed: the embedding itself must steer the network.
         for label in ["higher", "lower"] {
-            let e = lhgd
+            let e = self
+                .lhgd
                 .table
                 .get(label)
                 .with_context(|| format!("the language table has no `{label}`"))?
@@ -1019,14 +1058,14 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         }
         for (i, (case, pap)) in cases.into_iter().enumerate() {
             let said = case.1.clone();
-            let t = trials_for(
-                &unseen,
+            let t = self.trials_for(
+                &self.unseen,
                 &[height],
                 &|_| vec![case.clone()],
                 3 + 10 * i as u64,
                 USER,
             );
-            let r = run(&lhgd, &t, &said);
+            let r = self.run(&self.lhgd, &t, &said);
             rows.push(vec![
                 said,
                 pct_ci(&r),
@@ -1039,14 +1078,14 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             js.push(row_json(&r));
         }
         let red = "place the mug on the red rack";
-        let t = trials_for(
-            &unseen,
+        let t = self.trials_for(
+            &self.unseen,
             &[height],
             &|_| vec![(Instruction::Text(red.into()), red.into(), None)],
             4,
             USER,
         );
-        let r = run(&lhgd, &t, "red rack");
+        let r = self.run(&self.lhgd, &t, "red rack");
         rows.push(vec![
             red.into(),
             "rejected".into(),
@@ -1071,23 +1110,30 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             &rows,
         );
         body += "\n";
-        json_out.insert("table3".into(), Value::Array(js));
+        Ok(Section {
+            markdown: body,
+            json: js,
+        })
     }
 
-    if want("fig9") {
+    fn fig9(&self) -> Result<Section> {
+        let mut body = String::new();
         let t_cs = [1usize, 2, 3, 6, 10];
-        let t = trials_for(&fig9_mugs, &racks, &each_hook, 5, USER);
+        let t = self.trials_for(&self.fig9_mugs, &self.racks, &each_hook, 5, USER);
         let mut js = Vec::new();
         let mut sr = Vec::new();
         let mut iters = Vec::new();
         let mut rows = Vec::new();
         for &t_c in &t_cs {
             let p = load(
-                o.assets,
-                &o.weights.join("lhgd"),
-                GdcParams { t_c, ..gdc.clone() },
+                &self.o.assets,
+                &self.o.models.join("lhgd"),
+                GdcParams {
+                    t_c,
+                    ..self.gdc.clone()
+                },
             )?;
-            let r = run(&p, &t, &format!("fig9 t_c={t_c}"));
+            let r = self.run(&p, &t, &format!("fig9 t_c={t_c}"));
             sr.push((t_c as f64, r.sr_total * 100.0));
             iters.push((t_c as f64, r.t_avg));
             rows.push(vec![
@@ -1098,7 +1144,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
             ]);
             js.push(row_json(&r));
         }
-        let path = o.out.join("fig9.png");
+        let path = self.o.out.join("fig9.png");
         let a = Chart {
             title: "Fig. 9a: success vs correction timestep (unseen, user's setting)".into(),
             x_label: "t_c".into(),
@@ -1110,7 +1156,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                 points: sr,
             }],
         }
-        .render(640, 360);
+        .render(640, 360)?;
         let b = Chart {
             title: "Fig. 9b: GDC iterations vs correction timestep".into(),
             x_label: "t_c".into(),
@@ -1122,27 +1168,132 @@ pub fn run(o: &Options<'_>) -> Result<String> {
                 points: iters,
             }],
         }
-        .render(640, 360);
+        .render(640, 360)?;
         let mut img = image::RgbImage::new(1280, 360);
         image::imageops::replace(&mut img, &a, 0, 0);
         image::imageops::replace(&mut img, &b, 640, 0);
-        std::fs::create_dir_all(o.out)?;
+        std::fs::create_dir_all(&self.o.out)?;
         img.save(&path)
             .with_context(|| format!("writing {}", path.display()))?;
         body += &format!(
             "## Fig. 9 — correction timestep t_c ({} unseen instances, each hook named, user's setting)\n\nThe paper finds t_c = 1 and 2 best, with fewer iterations at 1.\n\n",
-            fig9_mugs.len()
+            self.fig9_mugs.len()
         );
         body += &md_table(&["t_c", "SR_total [95 %]", "T_avg", "drop"], &rows);
         body += "\n![Fig. 9](@FIG9@)\n\n";
-        json_out.insert("fig9".into(), Value::Array(js));
+        Ok(Section {
+            markdown: body,
+            json: js,
+        })
     }
+}
+
+pub fn run(o: &Args) -> Result<String> {
+    if let Some(w) = &o.weights {
+        anyhow::bail!(
+            "`lhgd eval --weights {}`: --weights is one model's folder in every command; eval compares several models and takes their parent folder as --models",
+            w.display()
+        );
+    }
+    super::out_file(&o.out, "eval", "EVAL.md")?;
+    let started = Instant::now();
+    let want = |name: &str| o.only.is_empty() || o.only.iter().any(|x| x == name);
+    let library = AssetLibrary::load(&o.assets).context("loading assets")?;
+    let take = |split: MugSplit, n: usize| -> Vec<&Mug> { library.split(split).take(n).collect() };
+    // Seen mugs: a sample of the training split (it holds hundreds).
+    let (seen, unseen, ood, racks): (Vec<&Mug>, Vec<&Mug>, Vec<&Mug>, Vec<&Rack>) = if o.quick {
+        (
+            take(MugSplit::Train, 1),
+            take(MugSplit::Unseen, 1),
+            take(MugSplit::OutOfFamily, 1),
+            vec![library.rack("rack_height")?],
+        )
+    } else {
+        (
+            take(MugSplit::Train, 10),
+            take(MugSplit::Unseen, usize::MAX),
+            take(MugSplit::OutOfFamily, usize::MAX),
+            library.racks.iter().collect(),
+        )
+    };
+    if unseen.is_empty() || ood.is_empty() || seen.is_empty() {
+        bail!(
+            "{}: the evaluation needs training, unseen and out-of-family mugs; regenerate with `lhgd assets`",
+            o.assets.display()
+        );
+    }
+    let fig9_mugs: Vec<&Mug> = unseen.iter().take(4).copied().collect();
+    let held_out: Vec<&Mug> = unseen.iter().chain(&ood).copied().collect();
+    let all: Vec<&Mug> = seen.iter().chain(&held_out).copied().collect();
+    let gdc = GdcParams::default();
+    let mut models = Vec::new();
+    let mut model = |name: &str| -> Result<Option<Pipeline>> {
+        let dir = o.models.join(name);
+        if !dir.join("config.json").exists() {
+            return Ok(None);
+        }
+        models.push(provenance(&dir, &library, &held_out)?);
+        load(&o.assets, &dir, gdc.clone()).map(Some)
+    };
+    let lhgd = model("lhgd")?.with_context(|| format!("{}/lhgd: no model", o.models.display()))?;
+    let regression = model("regression")?;
+    let ds1 = model("lhgd_ds1")?;
+    let regression_ds1 = model("regression_ds1")?;
+    let nolang = model("lhgd_nolang")?;
+    eprintln!(
+        "physics demos (ground truth of ε_R, ε_t) and mesh judges for {} mugs × {} racks …",
+        all.len(),
+        racks.len()
+    );
+    let demos = Demos::build(&library, &all, &racks, o.seed);
+    let judges = Judges::build(&all, &racks);
+
+    let bench = Bench {
+        o,
+        library: &library,
+        fig9_mugs,
+        seen,
+        unseen,
+        ood,
+        racks,
+        gdc: gdc.clone(),
+        lhgd,
+        regression,
+        ds1,
+        regression_ds1,
+        nolang,
+        demos,
+        judges,
+    };
+    let mut json_out = serde_json::Map::new();
+    let mut body = String::new();
+    for name in ["settings", "table1", "table2", "table3", "fig9"] {
+        if !want(name) {
+            continue;
+        }
+        let section = match name {
+            "settings" => bench.settings(),
+            "table1" => bench.table1(),
+            "table2" => bench.table2(),
+            "table3" => bench.table3(),
+            _ => bench.fig9(),
+        }?;
+        body += &section.markdown;
+        json_out.insert(name.into(), Value::Array(section.json));
+    }
+    let Bench {
+        seen,
+        unseen,
+        ood,
+        racks,
+        ..
+    } = bench;
 
     let secs = started.elapsed().as_secs_f64();
     let command = format!(
         "lhgd eval{} --trials {} --k {} --seed {}",
         if o.quick { " --quick" } else { "" },
-        o.trials,
+        o.trials(),
         o.k,
         o.seed
     );
@@ -1154,7 +1305,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
          **Models** (from each `config.json`):\n\n{}\n\n",
         json_trials(&json_out),
         rayon::current_num_threads(),
-        o.trials,
+        o.trials(),
         o.k,
         gdc.max_iters,
         gdc.t_c,
@@ -1175,10 +1326,10 @@ pub fn run(o: &Options<'_>) -> Result<String> {
     );
     report += &body;
     json_out.insert("elapsed_s".into(), json!(secs));
-    json_out.insert("trials_per_combination".into(), json!(o.trials));
+    json_out.insert("trials_per_combination".into(), json!(o.trials()));
     json_out.insert("k".into(), json!(o.k));
     json_out.insert("models".into(), json!(models));
-    std::fs::create_dir_all(o.out)?;
+    std::fs::create_dir_all(&o.out)?;
     let md_path: PathBuf = o.out.join("EVAL.md");
     std::fs::write(&md_path, report.replace("@FIG9@", "fig9.png"))
         .with_context(|| format!("writing {}", md_path.display()))?;
@@ -1187,7 +1338,7 @@ pub fn run(o: &Options<'_>) -> Result<String> {
         serde_json::to_string_pretty(&Value::Object(json_out))?,
     )?;
     let mut wrote = md_path.display().to_string();
-    if let Some(path) = o.report {
+    if let Some(path) = o.report.as_deref() {
         let commentary =
             kept_commentary(path).unwrap_or_else(|| format!("{COMMENTARY}\n\n(No commentary yet.)\n"));
         std::fs::write(
@@ -1213,9 +1364,9 @@ fn json_trials(j: &serde_json::Map<String, Value>) -> u64 {
 }
 
 /// Fig. 9 as linked from `--report`: relative to that file's folder.
-fn fig9_link(o: &Options<'_>) -> String {
+fn fig9_link(o: &Args) -> String {
     let png = o.out.join("fig9.png");
-    match o.report.and_then(|r| r.parent()) {
+    match o.report.as_deref().and_then(|r| r.parent()) {
         Some(dir) if !dir.as_os_str().is_empty() => {
             png.strip_prefix(dir).unwrap_or(&png).display().to_string()
         }

@@ -1,7 +1,8 @@
 //! `lhgd show-scene`: every rack with a mug hung on each hook, as a PNG (and
-//! optionally an OBJ), plus a table of the success test on those placements.
+//! optionally an OBJ), plus a table of the success test on those placements;
+//! `lhgd show-demos`: the physics demonstrations of one rack.
 
-use std::path::Path;
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use lhgd_engine::geometry::{Pose, Real};
@@ -9,25 +10,43 @@ use lhgd_engine::scene::mesh::TriMesh;
 use lhgd_engine::scene::success::verdict;
 use lhgd_engine::scene::{AssetLibrary, HangSide, hang_pose};
 
+use super::{dataset_file, out_file};
 use crate::render::{Camera, Drawable, PALETTE, RACK_GREY, render, tile};
 use crate::table;
 
 /// Where along the rod the hand-built placements thread the handle.
 const HANG_AT: Real = 0.6;
 
-pub struct Options<'a> {
-    pub assets: &'a Path,
-    pub out_png: &'a Path,
-    pub out_obj: Option<&'a Path>,
-    /// Only this rack (default: all).
-    pub rack: Option<&'a str>,
+/// `lhgd show-scene` flags.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long, default_value = "assets")]
+    pub assets: PathBuf,
+    /// Output folder; the picture is `scene.png` in it.
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    /// Also write the scene as `scene.obj` in the output folder.
+    #[arg(long, num_args = 0..=1, value_name = "OLD_PATH")]
+    pub obj: Option<Option<PathBuf>>,
+    /// Only this rack id.
+    #[arg(long)]
+    pub rack: Option<String>,
+    /// Panel size in pixels.
+    #[arg(long, default_value_t = 480)]
     pub panel_px: u32,
 }
 
-/// Render the scene(s); returns the success table.
-pub fn run(opts: &Options<'_>) -> Result<String> {
-    let lib = AssetLibrary::load(opts.assets).context("loading assets")?;
-    let racks: Vec<_> = match opts.rack {
+/// Render the scene(s); returns the success table and what was written.
+pub fn run(opts: &Args) -> Result<String> {
+    if let Some(Some(path)) = &opts.obj {
+        bail!(
+            "`--obj {}`: --obj is a flag now; it writes scene.obj beside scene.png in the --out folder",
+            path.display()
+        );
+    }
+    let out_png = out_file(&opts.out, "show-scene", "scene.png")?;
+    let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
+    let racks: Vec<_> = match opts.rack.as_deref() {
         Some(id) => vec![lib.rack(id)?],
         None => lib.racks.iter().collect(),
     };
@@ -87,38 +106,49 @@ pub fn run(opts: &Options<'_>) -> Result<String> {
     }
     let cols = panels.len().min(3);
     let img = tile(&panels, cols);
-    if let Some(dir) = opts.out_png.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    img.save(opts.out_png)
-        .with_context(|| format!("writing {}", opts.out_png.display()))?;
-    if let Some(obj) = opts.out_obj {
-        std::fs::write(obj, scene_obj.to_obj("lhgd show-scene: racks with hung mugs"))
+    img.save(&out_png)
+        .with_context(|| format!("writing {}", out_png.display()))?;
+    let mut wrote = out_png.display().to_string();
+    if opts.obj.is_some() {
+        let obj = out_png.with_extension("obj");
+        std::fs::write(&obj, scene_obj.to_obj("lhgd show-scene: racks with hung mugs"))
             .with_context(|| format!("writing {}", obj.display()))?;
+        wrote = format!("{wrote} and {}", obj.display());
     }
-    Ok(table::format(&rows))
+    Ok(format!("{}wrote {wrote}\n", table::format(&rows)))
 }
 
-/// Options of `lhgd show-demos`.
-pub struct DemoView<'a> {
-    pub assets: &'a Path,
-    pub dataset: &'a Path,
-    pub rack: &'a str,
-    /// Hook label; all hooks of the rack when `None`.
-    pub hook: Option<&'a str>,
-    pub out_png: &'a Path,
+/// `lhgd show-demos` flags.
+#[derive(clap::Args, Debug)]
+pub struct DemoView {
+    #[arg(long, default_value = "assets")]
+    pub assets: PathBuf,
+    /// The dataset: the folder `lhgd dataset --out` wrote, or its file.
+    #[arg(long, default_value = "data/ds2")]
+    pub dataset: PathBuf,
+    #[arg(long, default_value = "rack_height")]
+    pub rack: String,
+    /// Only this hook label (default: every hook of the rack).
+    #[arg(long)]
+    pub hook: Option<String>,
+    /// Output folder; the picture is `demos.png` in it.
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 480)]
     pub panel_px: u32,
     /// At most this many demos drawn per panel.
+    #[arg(long, default_value_t = 12)]
     pub max_demos: usize,
 }
 
 /// Render the demonstrations of one rack (one panel per hook, every mug at
 /// its physics rest pose), so a person can see that the mugs hang.
-pub fn run_demos(v: &DemoView<'_>) -> Result<String> {
-    let lib = AssetLibrary::load(v.assets).context("loading assets")?;
-    let data = crate::dataset::file::Dataset::read(v.dataset)?;
-    let rack = lib.rack(v.rack)?;
-    let hooks: Vec<usize> = match v.hook {
+pub fn run_demos(v: &DemoView) -> Result<String> {
+    let out_png = out_file(&v.out, "show-demos", "demos.png")?;
+    let lib = AssetLibrary::load(&v.assets).context("loading assets")?;
+    let data = crate::dataset::file::Dataset::read(&dataset_file(&v.dataset))?;
+    let rack = lib.rack(&v.rack)?;
+    let hooks: Vec<usize> = match v.hook.as_deref() {
         Some(label) => vec![rack.hook_index(label).with_context(|| {
             format!(
                 "rack `{}` has no hook `{label}`; its hooks: {}",
@@ -160,7 +190,7 @@ pub fn run_demos(v: &DemoView<'_>) -> Result<String> {
         panels.push(render(&items, &Camera::default(), v.panel_px, v.panel_px));
     }
     let img = tile(&panels, panels.len().min(3));
-    img.save(v.out_png)
-        .with_context(|| format!("writing {}", v.out_png.display()))?;
-    Ok(format!("{lines}wrote {}\n", v.out_png.display()))
+    img.save(&out_png)
+        .with_context(|| format!("writing {}", out_png.display()))?;
+    Ok(format!("{lines}wrote {}\n", out_png.display()))
 }

@@ -24,6 +24,16 @@ pub enum Variant {
     Ds2,
 }
 
+impl Variant {
+    /// The folder name under `data/` that `lhgd dataset` writes by default.
+    pub fn folder_name(self) -> &'static str {
+        match self {
+            Variant::Ds1 => "ds1",
+            Variant::Ds2 => "ds2",
+        }
+    }
+}
+
 /// One kept demonstration, in the rack frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Demo {

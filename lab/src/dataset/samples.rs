@@ -4,7 +4,7 @@
 //! pose and the instruction.
 
 use lhgd_engine::geometry::{
-    Real, Rot, Vec3, compose, pose, pose_from_array, pose_to_array, random_rotation,
+    Pose, Real, Rot, Vec3, compose, pose, pose_from_array, pose_to_array, random_rotation,
 };
 use lhgd_engine::scene::Mug;
 use lhgd_engine::scene::sensor::{SensorNoise, degrade, random_eye};
@@ -113,34 +113,96 @@ pub fn observe<R: Rng + ?Sized>(
         .collect()
 }
 
+/// Where a random scene puts the rack and the mug (world frame, metres and
+/// radians; each a half-open range `(lo, hi)`, or a fixed value when `lo == hi`,
+/// which draws nothing). The commands differ in these numbers only; the
+/// drawing, its order of random draws and the sensor model are one code path
+/// ([`RandomScene::draw`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    /// Yaw of the rack about world z.
+    pub rack_yaw: (Real, Real),
+    pub rack_x: (Real, Real),
+    pub rack_y: (Real, Real),
+    /// The mug's position; its orientation is always uniform on SO(3).
+    pub mug_x: (Real, Real),
+    pub mug_y: (Real, Real),
+    pub mug_z: (Real, Real),
+}
+
+impl Placement {
+    /// Training: the rack anywhere on a 0.6 × 0.8 m table in front of the
+    /// robot at any yaw; the mug held somewhere beside it.
+    pub const TRAINING: Placement = Placement {
+        rack_yaw: (-std::f32::consts::PI, std::f32::consts::PI),
+        rack_x: (0.4, 0.8),
+        rack_y: (-0.3, 0.3),
+        mug_x: (0.2, 0.6),
+        mug_y: (-0.45, 0.45),
+        mug_z: (0.05, 0.35),
+    };
+}
+
+/// A rack pose, a true mug pose and the cloud the sensor sees there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RandomScene {
+    pub rack_pose: Pose,
+    pub mug_pose: Pose,
+    /// World frame, as [`observe`] makes it.
+    pub cloud: Vec<Vec3>,
+}
+
+/// A value of `range`: fixed when its ends agree, else uniform in it.
+fn draw<R: Rng + ?Sized>(range: (Real, Real), rng: &mut R) -> Real {
+    if range.0 == range.1 {
+        range.0
+    } else {
+        rng.random_range(range.0..range.1)
+    }
+}
+
+impl RandomScene {
+    /// The one scene builder of the dataset, the evaluation, `lhgd demo` and
+    /// `lhgd plan`: rack pose, then mug orientation and position, then the
+    /// observed cloud, all from `rng` in that order.
+    pub fn draw<R: Rng + ?Sized>(
+        mug: &Mug,
+        at: &Placement,
+        cloud: &CloudOptions,
+        rng: &mut R,
+    ) -> RandomScene {
+        let yaw = draw(at.rack_yaw, rng);
+        let (rx, ry) = (draw(at.rack_x, rng), draw(at.rack_y, rng));
+        let rack_pose = pose(Rot::from_rotation_z(yaw), Vec3::new(rx, ry, 0.0));
+        let rotation = random_rotation(rng);
+        let (mx, my, mz) = (draw(at.mug_x, rng), draw(at.mug_y, rng), draw(at.mug_z, rng));
+        let mug_pose = pose(rotation, Vec3::new(mx, my, mz));
+        let cloud = observe(mug, &mug_pose, cloud, rng)
+            .into_iter()
+            .map(Vec3::from_array)
+            .collect();
+        RandomScene {
+            rack_pose,
+            mug_pose,
+            cloud,
+        }
+    }
+}
+
 /// Random rack and mug placement for one demo, and the cloud seen there.
 pub fn sample_from_demo<R: Rng + ?Sized>(demo: &Demo, mug: &Mug, opts: &CloudOptions, rng: &mut R) -> Sample {
-    // The rack somewhere on a 0.6 × 0.8 m table in front of the robot, any yaw.
-    let yaw = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
-    let rack_pose = pose(
-        Rot::from_rotation_z(yaw),
-        Vec3::new(rng.random_range(0.4..0.8), rng.random_range(-0.3..0.3), 0.0),
-    );
-    // The mug held somewhere beside it, in any orientation.
-    let mug_pose = pose(
-        random_rotation(rng),
-        Vec3::new(
-            rng.random_range(0.2..0.6),
-            rng.random_range(-0.45..0.45),
-            rng.random_range(0.05..0.35),
-        ),
-    );
+    let scene = RandomScene::draw(mug, &Placement::TRAINING, opts, rng);
     let goal_in_rack = pose_from_array(demo.goal).expect("demos hold unit quaternions");
-    let goal = compose(&rack_pose, &goal_in_rack);
+    let goal = compose(&scene.rack_pose, &goal_in_rack);
     Sample {
         mug: demo.mug.clone(),
         rack: demo.rack.clone(),
         hook: demo.hook,
         label: demo.label.clone(),
         instruction: instruction_for(&demo.label),
-        rack_pose: pose_to_array(&rack_pose),
-        mug_pose: pose_to_array(&mug_pose),
-        cloud: observe(mug, &mug_pose, opts, rng),
+        rack_pose: pose_to_array(&scene.rack_pose),
+        mug_pose: pose_to_array(&scene.mug_pose),
+        cloud: scene.cloud.iter().map(|p| p.to_array()).collect(),
         goal: pose_to_array(&goal),
     }
 }
