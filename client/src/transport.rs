@@ -83,8 +83,14 @@ pub enum ClientError {
     DaemonGone { service: String },
     #[error("request not sent: {0}")]
     Invalid(#[from] RequestError),
-    #[error("iceoryx2: {what}: {detail}")]
-    Transport { what: &'static str, detail: String },
+    /// An iceoryx2 failure no other variant describes; `source` is
+    /// iceoryx2's own error.
+    #[error("iceoryx2: {what}: {source}")]
+    Transport {
+        what: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 impl ClientError {
@@ -99,10 +105,10 @@ impl ClientError {
     }
 }
 
-fn transport<E: core::fmt::Debug>(what: &'static str) -> impl Fn(E) -> ClientError {
+fn transport<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl Fn(E) -> ClientError {
     move |e| ClientError::Transport {
         what,
-        detail: format!("{e:?}"),
+        source: Box::new(e),
     }
 }
 

@@ -66,18 +66,31 @@ pub struct TestHooks {
 /// Why serving could not start or had to stop.
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
-    #[error("iceoryx2: {what}: {detail}")]
-    Iceoryx { what: &'static str, detail: String },
+    /// An iceoryx2 failure; `source` is iceoryx2's own error.
+    #[error("iceoryx2: {what}: {source}")]
+    Iceoryx {
+        what: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    #[error(
+        "iceoryx2: creating the request service `{service}`: {source} (a service of this name with other limits is still held by live clients: stop them, or change `service`)"
+    )]
+    ServiceLimits {
+        service: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     #[error(
         "another lhgd-daemon already serves `{service}` (pid {pids}); stop it, or set another `service` in the config"
     )]
     AlreadyServing { service: String, pids: String },
 }
 
-fn iox<E: core::fmt::Debug>(what: &'static str) -> impl Fn(E) -> ServeError {
+fn iox<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl Fn(E) -> ServeError {
     move |e| ServeError::Iceoryx {
         what,
-        detail: format!("{e:?}"),
+        source: Box::new(e),
     }
 }
 
@@ -327,11 +340,9 @@ impl Daemon {
             .max_response_buffer_size(i.max_active_requests_per_client)
             .enable_fire_and_forget_requests(false)
             .open_or_create()
-            .map_err(|e| ServeError::Iceoryx {
-                what: "creating the request service",
-                detail: format!(
-                    "{e:?} (a service of this name with other limits is still held by live clients: stop them, or change `service`)"
-                ),
+            .map_err(|e| ServeError::ServiceLimits {
+                service: c.service.clone(),
+                source: Box::new(e),
             })?;
         // max_servers = 1: a daemon racing this one to start loses here.
         let server = requests

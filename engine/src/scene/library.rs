@@ -187,18 +187,28 @@ impl AssetLibrary {
             });
         }
         // In parallel: a library holds hundreds of mugs, each a mesh, a solid,
-        // a voxel grid and a ray-casting BVH to build.
+        // a voxel grid and a ray-casting BVH to build; the few racks are the
+        // costliest assets (fine voxel grids, surface chunks), so they go in
+        // the same pool rather than serially after the mugs. Each asset is
+        // built alone, so the result does not depend on the schedule.
         use rayon::prelude::*;
-        let mugs = index
-            .mugs
-            .par_iter()
-            .map(|e| Mug::load(&root.join("mugs").join(format!("{}.json", e.id))))
-            .collect::<Result<Vec<_>, _>>()?;
-        let racks = index
-            .racks
-            .iter()
-            .map(|id| Rack::load(&root.join("racks").join(format!("{id}.json"))))
-            .collect::<Result<Vec<_>, _>>()?;
+        let (mugs, racks) = rayon::join(
+            || {
+                index
+                    .mugs
+                    .par_iter()
+                    .map(|e| Mug::load(&root.join("mugs").join(format!("{}.json", e.id))))
+                    .collect::<Result<Vec<_>, _>>()
+            },
+            || {
+                index
+                    .racks
+                    .par_iter()
+                    .map(|id| Rack::load(&root.join("racks").join(format!("{id}.json"))))
+                    .collect::<Result<Vec<_>, _>>()
+            },
+        );
+        let (mugs, racks) = (mugs?, racks?);
         Ok(AssetLibrary {
             root: root.to_path_buf(),
             seed: index.seed,
