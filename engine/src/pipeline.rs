@@ -464,16 +464,13 @@ impl Pipeline {
         // The mug's current pose: given, or estimated from the cloud (DESIGN §3).
         let mug_pose = match q.mug_pose {
             Some(p) => p,
-            None => crate::estimate::estimate_mug_pose(&q.cloud)?,
+            // A given pose was checked above; an estimated one is checked here.
+            None => {
+                let p = crate::estimate::estimate_mug_pose(&q.cloud)?;
+                check_pose(Field::EstimatedMugPose, &p)?;
+                p
+            }
         };
-        check_pose(
-            if q.mug_pose.is_some() {
-                Field::MugPose
-            } else {
-                Field::EstimatedMugPose
-            },
-            &mug_pose,
-        )?;
         let inv = inverse(&mug_pose);
         Ok(Valid {
             rack,

@@ -9,7 +9,7 @@ use lhgd_engine::scene::AssetLibrary;
 
 use super::{fraction, out_file};
 use crate::dataset::demos::{DemoParams, Variant};
-use crate::dataset::file::Dataset;
+use crate::dataset::file::{DATASET_FILE, Dataset};
 use crate::dataset::generate;
 use crate::dataset::samples::CloudOptions;
 use crate::table;
@@ -143,7 +143,7 @@ pub fn run(opts: &Args) -> Result<String> {
         let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
     }
     let out = opts.out();
-    let file = out_file(&out, "dataset", "dataset.lhgd")?;
+    let file = out_file(&out, "dataset", DATASET_FILE)?;
     let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
     let progress = if opts.quiet {
         ProgressBar::hidden()

@@ -24,6 +24,7 @@ use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
 use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::geometry::{Pose, Vec3, compose, geodesic_deg, inverse, pose, pose_from_array, so3_exp};
 use lhgd_engine::language::{ARBITRARY, sentence};
+use lhgd_engine::model::CONFIG_FILE;
 use lhgd_engine::pipeline::{Candidate, GoalQuery, Instruction, Pipeline, PipelineConfig};
 use lhgd_engine::scene::mug::MugSplit;
 use lhgd_engine::scene::success::{OVERLAP_TOL, hook_through_handle};
@@ -592,7 +593,7 @@ fn load(assets: &Path, weights: &Path, gdc: GdcParams) -> Result<Pipeline> {
 /// What a model's `config.json` says it was trained on, checked against the
 /// mugs evaluated as held out. A model trained on any of them is refused.
 fn provenance(weights: &Path, lib: &AssetLibrary, held_out: &[&Mug]) -> Result<String> {
-    let path = weights.join("config.json");
+    let path = weights.join(CONFIG_FILE);
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let cfg: Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     let Some(trained) = cfg["notes"]["train_mug_digests"].as_object() else {
@@ -1172,7 +1173,6 @@ impl Bench<'_> {
         let mut img = image::RgbImage::new(1280, 360);
         image::imageops::replace(&mut img, &a, 0, 0);
         image::imageops::replace(&mut img, &b, 640, 0);
-        std::fs::create_dir_all(&self.o.out)?;
         img.save(&path)
             .with_context(|| format!("writing {}", path.display()))?;
         body += &format!(
@@ -1195,7 +1195,8 @@ pub fn run(o: &Args) -> Result<String> {
             w.display()
         );
     }
-    super::out_file(&o.out, "eval", "EVAL.md")?;
+    // Checks `--out` and creates it, before any work: every file below goes there.
+    let md_path = super::out_file(&o.out, "eval", "EVAL.md")?;
     let started = Instant::now();
     let want = |name: &str| o.only.is_empty() || o.only.iter().any(|x| x == name);
     let library = AssetLibrary::load(&o.assets).context("loading assets")?;
@@ -1229,7 +1230,7 @@ pub fn run(o: &Args) -> Result<String> {
     let mut models = Vec::new();
     let mut model = |name: &str| -> Result<Option<Pipeline>> {
         let dir = o.models.join(name);
-        if !dir.join("config.json").exists() {
+        if !dir.join(CONFIG_FILE).exists() {
             return Ok(None);
         }
         models.push(provenance(&dir, &library, &held_out)?);
@@ -1256,7 +1257,7 @@ pub fn run(o: &Args) -> Result<String> {
         unseen,
         ood,
         racks,
-        gdc: gdc.clone(),
+        gdc,
         lhgd,
         regression,
         ds1,
@@ -1286,6 +1287,7 @@ pub fn run(o: &Args) -> Result<String> {
         unseen,
         ood,
         racks,
+        gdc,
         ..
     } = bench;
 
@@ -1329,8 +1331,6 @@ pub fn run(o: &Args) -> Result<String> {
     json_out.insert("trials_per_combination".into(), json!(o.trials()));
     json_out.insert("k".into(), json!(o.k));
     json_out.insert("models".into(), json!(models));
-    std::fs::create_dir_all(&o.out)?;
-    let md_path: PathBuf = o.out.join("EVAL.md");
     std::fs::write(&md_path, report.replace("@FIG9@", "fig9.png"))
         .with_context(|| format!("writing {}", md_path.display()))?;
     std::fs::write(

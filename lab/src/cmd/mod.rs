@@ -17,6 +17,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
+use lhgd_engine::model::CONFIG_FILE;
+
+use crate::dataset::file::DATASET_FILE;
 
 pub mod assets;
 pub mod dataset;
@@ -42,7 +45,7 @@ impl ModelArgs {
     /// models (what `--weights` meant for `lhgd eval` before `--models`).
     pub fn weights(&self) -> Result<&Path> {
         let w = &self.weights;
-        if !w.join("config.json").exists() && w.join("lhgd/config.json").exists() {
+        if !w.join(CONFIG_FILE).exists() && w.join("lhgd").join(CONFIG_FILE).exists() {
             bail!(
                 "--weights {} holds several models; `--weights` is one model's folder: use --weights {}",
                 w.display(),
@@ -57,10 +60,19 @@ impl ModelArgs {
 const FILE_EXTENSIONS: [&str; 8] = ["png", "obj", "md", "json", "lhgd", "bpk", "csv", "txt"];
 
 /// The path of `file` inside the `--out` folder `out` of `lhgd <command>`,
-/// creating the folder. A path that names a file — an existing one, or one
-/// with a file's extension, as `--out demo.png` did before `--out` meant a
-/// folder everywhere — is refused with the spelling that works.
+/// creating the folder (after [`refuse_file_spelling`]).
 pub fn out_file(out: &Path, command: &str, file: &str) -> Result<PathBuf> {
+    refuse_file_spelling(out, command, file)?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| anyhow::anyhow!("creating the --out folder {}: {e}", out.display()))?;
+    Ok(out.join(file))
+}
+
+/// Refuses an `--out` that names a file — an existing one, or one with a
+/// file's extension, as `--out demo.png` did before `--out` meant a folder
+/// everywhere — with the spelling that works; `file` is what `lhgd <command>`
+/// writes into the folder.
+pub fn refuse_file_spelling(out: &Path, command: &str, file: &str) -> Result<()> {
     let looks_like_file = out
         .extension()
         .and_then(|e| e.to_str())
@@ -76,15 +88,13 @@ pub fn out_file(out: &Path, command: &str, file: &str) -> Result<PathBuf> {
             parent.display()
         );
     }
-    std::fs::create_dir_all(out)
-        .map_err(|e| anyhow::anyhow!("creating the --out folder {}: {e}", out.display()))?;
-    Ok(out.join(file))
+    Ok(())
 }
 
 /// A dataset given as the folder `lhgd dataset --out` wrote, or as its file.
 pub fn dataset_file(path: &Path) -> PathBuf {
     if path.is_dir() {
-        path.join("dataset.lhgd")
+        path.join(DATASET_FILE)
     } else {
         path.to_path_buf()
     }

@@ -2,10 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use lhgd_engine::model::{DenoiserConfig, ModelKind};
 
-use super::dataset_file;
+use super::{dataset_file, refuse_file_spelling};
 use crate::train::{TrainOptions, train};
 
 /// Which network `lhgd train` fits.
@@ -76,12 +76,7 @@ impl Args {
     /// The library's training options these flags ask for.
     pub fn options(&self) -> Result<TrainOptions> {
         let out = self.out();
-        if out.extension().is_some_and(|e| e == "bpk" || e == "json") {
-            bail!(
-                "--out {} names a file; `--out` is the model's folder (config.json and model.bpk are written into it)",
-                out.display()
-            );
-        }
+        refuse_file_spelling(&out, "train", "config.json and model.bpk")?;
         Ok(TrainOptions {
             data: self.data.iter().map(|d| dataset_file(d)).collect(),
             assets: self.assets.clone(),

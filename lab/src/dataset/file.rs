@@ -15,6 +15,8 @@ use crate::dataset::samples::{CloudOptions, Sample};
 pub const MAGIC: [u8; 8] = *b"LHGDDATA";
 /// Bump on any change of [`Dataset`]'s layout.
 pub const FORMAT_VERSION: u32 = 2;
+/// The file name `lhgd dataset` writes into its `--out` folder.
+pub const DATASET_FILE: &str = "dataset.lhgd";
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
 
 /// Everything one `lhgd dataset` run produced.
