@@ -32,7 +32,7 @@ pub enum EstimateError {
 }
 
 /// Circle fit of 2-D points: (centre, radius, rms residual).
-fn fit_circle(p: &[(f64, f64)]) -> Option<((f64, f64), f64, f64)> {
+pub(crate) fn fit_circle(p: &[(f64, f64)]) -> Option<((f64, f64), f64, f64)> {
     // Kåsa: minimise Σ (x² + y² + D x + E y + F)², a 3×3 linear system.
     let (mut sxx, mut sxy, mut syy, mut sx, mut sy, n) = (0.0, 0.0, 0.0, 0.0, 0.0, p.len() as f64);
     let (mut sxz, mut syz, mut sz) = (0.0, 0.0, 0.0);

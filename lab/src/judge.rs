@@ -69,7 +69,8 @@ pub struct MeshSolid {
 
 impl MeshSolid {
     fn new(mesh: &TriMesh, samples: usize, seed: u64) -> MeshSolid {
-        let shells = components(mesh)
+        let shells = mesh
+            .shells()
             .into_iter()
             .filter_map(|m| {
                 let (lo, hi) = m.vertices.iter().fold(
@@ -147,52 +148,6 @@ pub fn clear_by(a: &MeshSolid, pa: &Pose, b: &MeshSolid, pb: &Pose, gap: Real) -
                 && s.mesh.distance_to_local_point(p, true) < gap
         })
     })
-}
-
-/// The connected components of a mesh (triangles sharing vertex indices).
-fn components(mesh: &TriMesh) -> Vec<TriMesh> {
-    let n = mesh.vertices.len();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
-    for t in &mesh.triangles {
-        let [a, b, c] = t.map(|i| i as usize);
-        for (x, y) in [(a, b), (b, c)] {
-            let (rx, ry) = (find(&mut parent, x), find(&mut parent, y));
-            if rx != ry {
-                parent[rx] = ry;
-            }
-        }
-    }
-    let mut by_root: std::collections::BTreeMap<usize, Vec<[u32; 3]>> = Default::default();
-    for t in &mesh.triangles {
-        let r = find(&mut parent, t[0] as usize);
-        by_root.entry(r).or_default().push(*t);
-    }
-    by_root
-        .into_values()
-        .map(|tris| {
-            let mut map = std::collections::HashMap::new();
-            let mut vertices = Vec::new();
-            let triangles = tris
-                .iter()
-                .map(|t| {
-                    t.map(|i| {
-                        *map.entry(i).or_insert_with(|| {
-                            vertices.push(mesh.vertices[i as usize]);
-                            (vertices.len() - 1) as u32
-                        })
-                    })
-                })
-                .collect();
-            TriMesh { vertices, triangles }
-        })
-        .collect()
 }
 
 /// Points of a view that must lie on the handle's free part for the view to

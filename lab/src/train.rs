@@ -335,6 +335,12 @@ fn forward(model: &Denoiser, rack_clouds: &Tensor<3>, batch: &Batch, draws: usiz
     model.step(ctx, batch.pose.clone(), batch.t.clone())
 }
 
+/// Whether epoch `this` replaces the best so far: a lower validation loss;
+/// a NaN one never replaces a real one.
+fn improves(best: Option<EpochLog>, this: &EpochLog) -> bool {
+    best.is_none_or(|b| this.val < b.val || (b.val.is_nan() && !this.val.is_nan()))
+}
+
 /// Learning rate: linear warm-up over the first epoch, cosine decay to 1 %.
 fn lr_at(opts: &TrainOptions, step: usize, total: usize, warmup: usize) -> f64 {
     if step < warmup {
@@ -344,8 +350,24 @@ fn lr_at(opts: &TrainOptions, step: usize, total: usize, warmup: usize) -> f64 {
     opts.lr * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()))
 }
 
-/// Train and write `config.json`, `model.bpk`, `loss.csv` (and checkpoints) to `opts.out`.
-pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
+/// What [`train`] returns: every epoch's losses, and the epoch whose weights
+/// were written (the lowest validation loss).
+#[derive(Debug, Clone)]
+pub struct Trained {
+    pub logs: Vec<EpochLog>,
+    pub kept: EpochLog,
+}
+
+/// The folder (inside the model's) holding the weights of the epoch with the
+/// lowest validation loss so far; it survives a `--resume`.
+pub const BEST_DIR: &str = "best";
+
+/// Train and write `config.json`, `model.bpk`, `loss.csv` (and checkpoints) to
+/// `opts.out`. The weights written are those of the epoch with the lowest
+/// validation loss, not the last epoch's: a baseline that starts to overfit
+/// (the regression network does) is judged at its best, and `config.json`
+/// says which epoch that was.
+pub fn train(opts: &TrainOptions) -> Result<Trained> {
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
     let table = EmbeddingTable::load(&opts.language)?;
@@ -366,6 +388,7 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
     let ad = device.clone().autodiff();
     ad.seed(opts.seed);
     let ckpt = opts.out.join("checkpoint");
+    let best_dir = opts.out.join(BEST_DIR);
     let mut start_epoch = 0;
     let mut model: Denoiser = cfg.net.init(&ad);
     let mut logs: Vec<EpochLog> = Vec::new();
@@ -382,7 +405,14 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
         model = model.load_record(record);
         start_epoch = ccfg.notes["epoch"].as_u64().unwrap_or(0) as usize;
         logs = read_csv(&opts.out.join("loss.csv"));
+        logs.retain(|l| l.epoch <= start_epoch);
     }
+    // The best epoch so far, trusted only if its weights are on disk (a run
+    // resumed from a checkpoint written before this folder existed starts over).
+    let mut best: Option<EpochLog> = TrainedConfig::load(&best_dir)
+        .ok()
+        .and_then(|c| c.notes["epoch"].as_u64())
+        .and_then(|e| logs.iter().find(|l| l.epoch == e as usize).copied());
     let rack_clouds: Vec<Vec<Vec3>> = lib.racks.iter().map(|r| Sampler::rack_cloud(&cfg, r)).collect();
     let rack_t = cloud_tensor(&rack_clouds, &ad);
     let rack_v = cloud_tensor(&rack_clouds, &device);
@@ -448,6 +478,13 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
             seconds: before + t0.elapsed().as_secs_f64(),
         });
         write_csv(&opts.out.join("loss.csv"), &logs)?;
+        let this = logs[logs.len() - 1];
+        if improves(best, &this) {
+            let mut c = cfg.clone();
+            c.notes = serde_json::json!({ "epoch": this.epoch, "val_loss": this.val });
+            model::save(&best_dir, &c, model.valid())?;
+            best = Some(this);
+        }
         if bar.is_hidden() && !opts.quiet {
             // No terminal (a log file, CI): one line per epoch instead of the bar.
             let l = logs[logs.len() - 1];
@@ -463,6 +500,12 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
         }
     }
     bar.finish();
+    let Some(kept) = best else {
+        bail!(
+            "no epoch was trained: --epochs {} and the checkpoint is at epoch {start_epoch}",
+            opts.epochs
+        );
+    };
     let mut final_cfg = cfg.clone();
     let last = logs.last().copied();
     final_cfg.notes = serde_json::json!({
@@ -473,6 +516,8 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
         "final_train_loss": last.map(|l| l.train),
         "final_val_loss": last.map(|l| l.val),
         "train_seconds": last.map(|l| l.seconds),
+        "kept_epoch": kept.epoch,
+        "kept_val_loss": kept.val,
         "seed": opts.seed,
         "datasets": provenance.datasets,
         "train_mug_count": provenance.mugs.len(),
@@ -482,7 +527,8 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
         "draws": opts.draws,
         "arbitrary_fraction": opts.arbitrary_fraction,
     });
-    model::save(&opts.out, &final_cfg, model.valid())?;
+    let (_, kept_model) = model::load(&best_dir, &device)?;
+    model::save(&opts.out, &final_cfg, kept_model)?;
     // The table belongs to the model (its labels' embeddings are what the
     // network was conditioned on): the model folder carries its own copy.
     let beside = opts.out.join(model::LANGUAGE_FILE);
@@ -491,7 +537,7 @@ pub fn train(opts: &TrainOptions) -> Result<Vec<EpochLog>> {
             .with_context(|| format!("copying {} to {}", opts.language.display(), beside.display()))?;
     }
     crate::plot::loss_curve(&logs, &opts.out.join("loss.png"))?;
-    Ok(logs)
+    Ok(Trained { logs, kept })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -559,4 +605,38 @@ fn read_csv(path: &Path) -> Vec<EpochLog> {
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn epoch(epoch: usize, val: f64) -> EpochLog {
+        EpochLog {
+            epoch,
+            train: 0.0,
+            val,
+            lr: 0.0,
+            seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_kept_epoch_is_the_lowest_validation_loss() {
+        let vals = [0.5, 0.3, 0.4, f64::NAN, 0.35];
+        let mut best = None;
+        for (i, v) in vals.iter().enumerate() {
+            let e = epoch(i + 1, *v);
+            if improves(best, &e) {
+                best = Some(e);
+            }
+        }
+        assert_eq!(best.map(|b| b.epoch), Some(2));
+        // A NaN first epoch is replaced by the first real loss.
+        assert!(improves(Some(epoch(1, f64::NAN)), &epoch(2, 1.0)));
+        assert!(
+            !improves(Some(epoch(1, 1.0)), &epoch(2, 1.0)),
+            "ties keep the earlier epoch"
+        );
+    }
 }

@@ -418,7 +418,7 @@ fn the_commands_chain_with_their_default_paths() {
     let trained = run(&[
         "train",
         "--epochs",
-        "1",
+        "3",
         "--batch",
         "4",
         "--draws",
@@ -428,10 +428,32 @@ fn the_commands_chain_with_their_default_paths() {
         table.to_str().unwrap(),
     ]);
     let model = tmp.path().join("assets/weights/lhgd");
-    assert!(trained.contains("trained 1 epochs"), "{trained}");
+    assert!(trained.contains("trained 3 epochs"), "{trained}");
     for f in ["config.json", "model.bpk", "language.json"] {
         assert!(model.join(f).is_file(), "no {f} in the trained model's folder");
     }
+    // The weights written are the epoch with the lowest validation loss, and
+    // config.json says which one.
+    let csv = std::fs::read_to_string(model.join("loss.csv")).unwrap();
+    let vals: Vec<(u64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[2].parse().unwrap())
+        })
+        .collect();
+    assert_eq!(vals.len(), 3, "{csv}");
+    let lowest = vals.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["notes"]["kept_epoch"].as_u64(), Some(lowest), "{csv}");
+    assert!(trained.contains(&format!("kept epoch {lowest}")), "{trained}");
+    assert_eq!(
+        std::fs::read(model.join("model.bpk")).unwrap(),
+        std::fs::read(model.join("best/model.bpk")).unwrap(),
+        "model.bpk holds the kept epoch's weights"
+    );
     let planned = run(&["plan", "--k", "2"]);
     assert!(planned.contains("2 candidates"), "{planned}");
     assert!(tmp.path().join("plan.png").is_file());

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use lhgd_engine::geometry::{Pose, Vec3, compose, pose, so3_exp};
-use lhgd_engine::scene::asset::UserMugOptions;
+use lhgd_engine::scene::import::{ImportOptions, import_mug};
 use lhgd_engine::scene::mug::MugSplit;
 use lhgd_engine::scene::success::{OVERLAP_TOL, verdict};
 use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, SceneError, hang_pose};
@@ -155,22 +155,14 @@ fn every_mug_hangs_on_every_hook_from_disk() {
 }
 
 #[test]
-fn user_obj_mug_imports_with_its_handle_open() {
+fn a_user_mesh_imports_with_its_handle_open() {
     let lib = library();
     let src = lib.mug("mug_train_000").unwrap();
     let obj = committed_assets().join("mugs/mug_train_000.obj");
-    let loop_pts: Vec<Vec3> = src
-        .meta
-        .handle_loop
-        .iter()
-        .map(|p| Vec3::new(p[0], p[1], p[2]))
-        .collect();
-    let opts = UserMugOptions {
-        id: "my_mug".into(),
-        handle_loop: Some(loop_pts),
-        ..Default::default()
-    };
-    let user = Mug::from_user_obj(&obj, &opts).expect("import");
+    // The handle loop and the opening are found from the mesh alone.
+    let user = import_mug(&obj, &ImportOptions::new("my_mug"))
+        .expect("import")
+        .mug;
     assert_eq!(user.meta.split, MugSplit::User);
     assert!(
         user.solid.parts.len() > 4,
@@ -191,9 +183,6 @@ fn user_obj_mug_imports_with_its_handle_open() {
     // And its volume agrees with the exact decomposition within 15 %.
     let (a, b) = (user.voxels.volume(), src.voxels.volume());
     assert!((a - b).abs() / b < 0.15, "VHACD volume {a} vs exact {b}");
-    // Without a loop the mug still loads; it just cannot be threaded.
-    let bare = Mug::from_user_obj(&obj, &UserMugOptions::default()).unwrap();
-    assert!(bare.handle.is_none() && bare.opening_centre().is_none());
 }
 
 fn copy_mug(dir: &Path, id: &str) {
@@ -237,9 +226,13 @@ fn non_watertight_obj_is_rejected_with_counts() {
         other => panic!("expected NotWatertight, got {other:?}"),
     }
     assert!(err.to_string().contains("mug_train_002.obj"));
-    // The same file as a user's mug is rejected the same way.
-    let user = Mug::from_user_obj(&obj, &UserMugOptions::default()).unwrap_err();
-    assert!(matches!(user, SceneError::NotWatertight { .. }), "{user:?}");
+    // Imported as a user's mug, the one-face hole is closed and reported.
+    let user = import_mug(&obj, &ImportOptions::new("holed")).unwrap();
+    assert!(
+        user.report.iter().any(|l| l.contains("closed a hole of 3 edges")),
+        "{:#?}",
+        user.report
+    );
 }
 
 #[test]

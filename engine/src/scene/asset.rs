@@ -24,22 +24,22 @@ pub const ASSET_FORMAT: u32 = 1;
 /// Voxel cell size for volume queries (DESIGN §7: ≈2 mm).
 pub const VOXEL_CELL: Real = 0.002;
 
-type P3 = [Real; 3];
+pub(crate) type P3 = [Real; 3];
 
-fn round_um(x: Real) -> Real {
+pub(crate) fn round_um(x: Real) -> Real {
     let r = (x as f64 * 1e6).round() / 1e6;
     if r == 0.0 { 0.0 } else { r as Real }
 }
 
-fn to_p3(v: Vec3) -> P3 {
+pub(crate) fn to_p3(v: Vec3) -> P3 {
     [round_um(v.x), round_um(v.y), round_um(v.z)]
 }
 
-fn to_vec(p: &P3) -> Vec3 {
+pub(crate) fn to_vec(p: &P3) -> Vec3 {
     Vec3::new(p[0], p[1], p[2])
 }
 
-fn round_mesh(mesh: &TriMesh) -> TriMesh {
+pub(crate) fn round_mesh(mesh: &TriMesh) -> TriMesh {
     TriMesh {
         vertices: mesh.vertices.iter().map(|&v| to_vec(&to_p3(v))).collect(),
         triangles: mesh.triangles.clone(),
@@ -341,7 +341,7 @@ fn check_watertight(mesh: &TriMesh, path: &Path) -> Result<(), SceneError> {
 /// The centre of the largest free disk inside the loop, searched on a grid in
 /// the loop plane and refined; clearance is the distance to the solid (its
 /// face-plane lower bound, so the reported clearance is conservative).
-fn find_opening(handle: &HandleLoop, solid: &Solid) -> HandleOpening {
+pub(crate) fn find_opening(handle: &HandleLoop, solid: &Solid) -> HandleOpening {
     let clearance = |p: Vec3| -> Real {
         solid
             .parts
@@ -393,28 +393,6 @@ fn find_opening(handle: &HandleLoop, solid: &Solid) -> HandleOpening {
     }
 }
 
-/// Options for importing a user's own mug mesh.
-#[derive(Debug, Clone)]
-pub struct UserMugOptions {
-    pub id: String,
-    /// The handle loop in the mesh's frame, if known (needed for the success test).
-    pub handle_loop: Option<Vec<Vec3>>,
-    pub mass: Real,
-    /// VHACD voxel resolution; high values keep small handle openings open.
-    pub vhacd_resolution: u32,
-}
-
-impl Default for UserMugOptions {
-    fn default() -> Self {
-        UserMugOptions {
-            id: "user_mug".into(),
-            handle_loop: None,
-            mass: 0.3,
-            vhacd_resolution: 96,
-        }
-    }
-}
-
 impl Mug {
     /// Generate a procedural mug (rounded exactly as it will be stored).
     pub fn generate(id: &str, split: MugSplit, params: &MugParams) -> Result<Mug, SceneError> {
@@ -439,7 +417,7 @@ impl Mug {
         Ok(mug)
     }
 
-    fn from_meta(meta: MugMeta, mesh: TriMesh, path: &Path) -> Result<Mug, SceneError> {
+    pub(crate) fn from_meta(meta: MugMeta, mesh: TriMesh, path: &Path) -> Result<Mug, SceneError> {
         let optional = meta.split == MugSplit::User && meta.handle_loop.is_empty();
         if !optional && meta.handle_loop.len() < 3 {
             return Err(SceneError::BadHandleLoop {
@@ -469,55 +447,6 @@ impl Mug {
         let meta: MugMeta = read_json(json)?;
         let mesh = load_mesh_beside(json, &meta.mesh)?;
         Mug::from_meta(meta, mesh, json)
-    }
-
-    /// Import a user's watertight OBJ mug (mug frame conventions of DESIGN §3).
-    /// The solid comes from a fine VHACD decomposition.
-    pub fn from_user_obj(path: &Path, opts: &UserMugOptions) -> Result<Mug, SceneError> {
-        let mesh = TriMesh::load_obj(path)?;
-        check_watertight(&mesh, path)?;
-        let params = parry3d::transformation::vhacd::VHACDParameters {
-            resolution: opts.vhacd_resolution,
-            concavity: 0.002,
-            max_convex_hulls: 64,
-            ..Default::default()
-        };
-        let decomposition =
-            parry3d::transformation::vhacd::VHACD::decompose(&params, &mesh.vertices, &mesh.triangles, true);
-        // Hulls of the mesh triangles each part covers, not of its voxels: voxel
-        // hulls bulge by up to a voxel and close small handle openings.
-        let parts: Vec<Vec<P3>> = decomposition
-            .compute_exact_convex_hulls(&mesh.vertices, &mesh.triangles)
-            .into_iter()
-            .map(|(pts, _)| pts.into_iter().map(to_p3).collect())
-            .collect();
-        let handle_loop = match &opts.handle_loop {
-            Some(l) if l.len() < 3 => {
-                return Err(SceneError::BadHandleLoop {
-                    path: path.to_path_buf(),
-                    found: l.len(),
-                });
-            }
-            Some(l) => l.iter().map(|&p| to_p3(p)).collect(),
-            None => Vec::new(),
-        };
-        let meta = MugMeta {
-            format: ASSET_FORMAT,
-            id: opts.id.clone(),
-            split: MugSplit::User,
-            mesh: path
-                .file_name()
-                .map(|f| f.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            params: None,
-            mass: opts.mass,
-            handle_loop,
-            handle_opening: None,
-            parts,
-        };
-        let mut mug = Mug::from_meta(meta, mesh, path)?;
-        mug.meta.handle_opening = mug.handle.as_ref().map(|h| find_opening(h, &mug.solid));
-        Ok(mug)
     }
 
     /// Write `<id>.obj` and `<id>.json` into `dir`.

@@ -132,6 +132,56 @@ impl TriMesh {
         closure
     }
 
+    /// The connected components (shells) of the mesh: triangles that share
+    /// vertex indices, each with its own compact vertex list, in the order of
+    /// their first triangle's root. A mug is usually a body shell and a handle
+    /// shell that overlaps it.
+    pub fn shells(&self) -> Vec<TriMesh> {
+        let mesh = self;
+        let n = mesh.vertices.len();
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn find(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for t in &mesh.triangles {
+            let [a, b, c] = t.map(|i| i as usize);
+            for (x, y) in [(a, b), (b, c)] {
+                let (rx, ry) = (find(&mut parent, x), find(&mut parent, y));
+                if rx != ry {
+                    parent[rx] = ry;
+                }
+            }
+        }
+        let mut by_root: std::collections::BTreeMap<usize, Vec<[u32; 3]>> = Default::default();
+        for t in &mesh.triangles {
+            let r = find(&mut parent, t[0] as usize);
+            by_root.entry(r).or_default().push(*t);
+        }
+        by_root
+            .into_values()
+            .map(|tris| {
+                let mut map = std::collections::HashMap::new();
+                let mut vertices = Vec::new();
+                let triangles = tris
+                    .iter()
+                    .map(|t| {
+                        t.map(|i| {
+                            *map.entry(i).or_insert_with(|| {
+                                vertices.push(mesh.vertices[i as usize]);
+                                (vertices.len() - 1) as u32
+                            })
+                        })
+                    })
+                    .collect();
+                TriMesh { vertices, triangles }
+            })
+            .collect()
+    }
+
     /// Merge vertices with bit-identical positions (OBJ files from other tools
     /// often duplicate vertices per group, which would read as open edges).
     pub fn welded(&self) -> TriMesh {

@@ -5,11 +5,14 @@
 //! - [`solid`]: convex-part solids, exact overlap, voxel grids.
 //! - [`mug`], [`rack`]: the procedural families (parameters → geometry).
 //! - [`asset`]: the on-disk format (OBJ + JSON) and the loaded, query-ready assets.
+//! - [`import`]: a user's own mug mesh (OBJ/STL, any units and up axis,
+//!   overlapping shells, open rims) made into a mug asset.
 //! - [`library`]: a whole `assets/` folder, looked up by id.
 //! - [`success`]: "hook through handle" and "no overlap" (DESIGN §8), and
 //!   hand-built hanging poses.
 
 pub mod asset;
+pub mod import;
 pub mod library;
 pub mod mesh;
 pub mod mug;

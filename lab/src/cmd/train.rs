@@ -104,14 +104,18 @@ impl Args {
 /// Train and summarise the last epoch.
 pub fn run(a: &Args) -> Result<String> {
     let opts = a.options()?;
-    let logs = train(&opts)?;
-    let l = logs.last();
+    let t = train(&opts)?;
+    let l = t.logs.last();
     Ok(format!(
-        "trained {} epochs: train loss {:.4}, validation loss {:.4}, {:.0} s\nwrote {}/{{config.json, model.bpk, loss.csv, loss.png}}\n",
-        logs.len(),
+        "trained {} epochs: train loss {:.4}, validation loss {:.4}, {:.0} s\n\
+         kept epoch {} (lowest validation loss, {:.4})\n\
+         wrote {}/{{config.json, model.bpk, loss.csv, loss.png}}\n",
+        t.logs.len(),
         l.map_or(f64::NAN, |l| l.train),
         l.map_or(f64::NAN, |l| l.val),
         l.map_or(0.0, |l| l.seconds),
+        t.kept.epoch,
+        t.kept.val,
         opts.out.display()
     ))
 }
