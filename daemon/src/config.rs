@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use burn::prelude::Device;
 use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::pipeline::{Pipeline, PipelineConfig};
-use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::scene::{AssetLibrary, Mug};
 use lhgd_engine::schedule::hybrid::TranslationRenoise;
 use lhgd_shared::limits;
 use serde::Deserialize;
@@ -31,7 +31,9 @@ pub struct Config {
     pub threads: usize,
     /// Racks served, by asset id.
     pub racks: Vec<String>,
-    /// Mugs a request may name as known (their meshes serve GDC); `["*"]` for all.
+    /// Mugs a request may name as known (their meshes serve GDC): ids of the
+    /// assets folder, `"*"` for all of them, or paths to a mug's `.json`
+    /// written by `lhgd mug import` (relative to this file), loaded at start.
     #[serde(default)]
     pub known_mugs: Vec<String>,
     #[serde(default)]
@@ -149,7 +151,13 @@ pub enum ConfigError {
     },
 }
 
-/// A config that passed every stage, with its pipeline loaded.
+/// Whether a `known_mugs` entry is a path to a mug's JSON rather than an id.
+pub fn is_mug_path(entry: &str) -> bool {
+    entry.to_ascii_lowercase().ends_with(".json")
+}
+
+/// A config that passed every stage, with its pipeline loaded. Its
+/// `known_mugs` holds ids only (paths replaced by the ids they loaded).
 pub struct Checked {
     pub config: Config,
     pub pipeline: Pipeline,
@@ -169,6 +177,11 @@ impl Config {
         let base = path.parent().unwrap_or(Path::new("."));
         config.assets = base.join(&config.assets);
         config.weights = base.join(&config.weights);
+        for m in &mut config.known_mugs {
+            if is_mug_path(m) {
+                *m = base.join(&*m).to_string_lossy().into_owned();
+            }
+        }
         Ok(config)
     }
 
@@ -262,27 +275,52 @@ impl Config {
                 source,
             })?;
         }
-        if self.known_mugs != ["*"] {
-            for id in &self.known_mugs {
-                assets.mug(id).map_err(|source| ConfigError::Assets {
+        let mut assets = assets;
+        let mut config = self;
+        let mut known = Vec::with_capacity(config.known_mugs.len());
+        for entry in &config.known_mugs {
+            if entry == "*" {
+                known.push(entry.clone());
+                continue;
+            }
+            if !is_mug_path(entry) {
+                assets.mug(entry).map_err(|source| ConfigError::Assets {
                     path: path.to_path_buf(),
                     source,
                 })?;
+                known.push(entry.clone());
+                continue;
             }
+            // A user's mug by path: loaded like a shipped one and served as
+            // known under its own id, which must not shadow another.
+            let mug = Mug::load(Path::new(entry)).map_err(|source| ConfigError::Assets {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            if assets.mug(&mug.meta.id).is_ok() {
+                return Err(ConfigError::Invalid {
+                    path: path.to_path_buf(),
+                    key: "known_mugs",
+                    problem: format!(
+                        "{entry}: mug id `{}` is already taken by another mug; import it again with another --id",
+                        mug.meta.id
+                    ),
+                });
+            }
+            known.push(mug.meta.id.clone());
+            assets.mugs.push(mug);
         }
+        config.known_mugs = known;
         // Stage 4: the model, its tables, the GDC models — exactly what serving
         // uses, over the assets read once above.
         let pipeline =
-            Pipeline::with_assets(self.pipeline_config(), assets, &Device::flex()).map_err(|e| {
+            Pipeline::with_assets(config.pipeline_config(), assets, &Device::flex()).map_err(|e| {
                 ConfigError::Model {
                     path: path.to_path_buf(),
                     message: e.to_string(),
                 }
             })?;
-        Ok(Checked {
-            config: self,
-            pipeline,
-        })
+        Ok(Checked { config, pipeline })
     }
 
     /// The engine's view of this configuration.

@@ -107,7 +107,7 @@ pub fn run(cli: Cli, hooks: TestHooks) -> ExitCode {
     };
     let c = &checked.config;
     let assets = &checked.pipeline.assets;
-    let known = if c.known_mugs == ["*"] {
+    let known = if c.known_mugs.iter().any(|m| m == "*") {
         assets.mugs.len()
     } else {
         c.known_mugs.len()
@@ -262,5 +262,51 @@ mod tests {
                 .to_string();
             assert!(err.contains(needle), "expected `{needle}` in: {err}");
         }
+    }
+
+    /// A mug's files in `dir` under a new id, as `lhgd mug import --out` writes them.
+    fn user_mug(dir: &Path, from: &str, id: &str) {
+        let json = repo().join("assets/mugs").join(format!("{from}.json"));
+        let mut mug = lhgd_engine::scene::Mug::load(&json).unwrap();
+        mug.meta.id = id.into();
+        mug.meta.split = lhgd_engine::scene::mug::MugSplit::User;
+        mug.meta.params = None;
+        mug.meta.mesh = format!("{id}.obj");
+        mug.write(dir).unwrap();
+    }
+
+    #[test]
+    fn known_mugs_by_path_are_loaded_under_their_ids() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("mine")).unwrap();
+        user_mug(&dir.path().join("mine"), "mug_unseen_001", "my_mug");
+        user_mug(&dir.path().join("mine"), "mug_unseen_002", "mug_unseen_000");
+        let assets = repo().join("assets").display().to_string();
+        let weights = repo().join("assets/weights/lhgd").display().to_string();
+        let check = |known: &str| {
+            let p = dir.path().join("c.toml");
+            std::fs::write(
+                &p,
+                format!(
+                    "assets = \"{assets}\"\nweights = \"{weights}\"\nracks = [\"rack_height\"]\nknown_mugs = {known}\n"
+                ),
+            )
+            .unwrap();
+            Config::read(&p)?.check(&p)
+        };
+        // Relative to the config file, alone or beside "*".
+        let c = check("[\"mine/my_mug.json\"]").unwrap();
+        assert_eq!(c.config.known_mugs, ["my_mug"]);
+        assert_eq!(c.pipeline.assets.mug("my_mug").unwrap().meta.id, "my_mug");
+        let c = check("[\"*\", \"mine/my_mug.json\"]").unwrap();
+        assert!(c.pipeline.assets.mug("my_mug").is_ok());
+        // An id that another mug has, and a file that is not there.
+        let err = check("[\"mine/mug_unseen_000.json\"]").err().unwrap().to_string();
+        assert!(
+            err.contains("known_mugs") && err.contains("already taken"),
+            "{err}"
+        );
+        let err = check("[\"mine/nope.json\"]").err().unwrap().to_string();
+        assert!(err.contains("nope.json"), "{err}");
     }
 }

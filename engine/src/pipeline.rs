@@ -359,12 +359,13 @@ impl Pipeline {
             }
         }
         let sampler = Sampler::new(trained, net, &rack_refs, device)?;
-        let known_ids: Vec<String> = if config.known_mugs == ["*"] {
+        // `"*"` anywhere: every mug of the library, built on first use.
+        let lazy = config.known_mugs.iter().any(|m| m == "*");
+        let known_ids: Vec<String> = if lazy {
             assets.mugs.iter().map(|m| m.meta.id.clone()).collect()
         } else {
             config.known_mugs.clone()
         };
-        let lazy = config.known_mugs == ["*"];
         let mut known = HashMap::new();
         for id in known_ids {
             let m = assets.mug(&id)?;

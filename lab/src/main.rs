@@ -39,6 +39,8 @@ enum Command {
     Dataset(cmd::dataset::Args),
     /// Train the denoiser (or the regression baseline) on physics datasets.
     Train(cmd::train::Args),
+    /// Your own mug: `lhgd mug import my_mug.stl` makes it a known mug.
+    Mug(cmd::mug::Args),
     /// Render the physics demonstrations of one rack (demos.png, a panel per hook).
     ShowDemos(cmd::show_scene::DemoView),
     /// Render every rack with a mug hung on each hook (scene.png, optional scene.obj).
@@ -53,6 +55,7 @@ fn main() -> ExitCode {
         Command::Assets(a) => cmd::assets::run(&a),
         Command::Dataset(a) => cmd::dataset::run(&a),
         Command::Train(a) => cmd::train::run(&a),
+        Command::Mug(a) => cmd::mug::run(&a),
         Command::ShowDemos(a) => cmd::show_scene::run_demos(&a),
         Command::ShowScene(a) => cmd::show_scene::run(&a),
     };

@@ -458,3 +458,88 @@ fn the_commands_chain_with_their_default_paths() {
     assert!(planned.contains("2 candidates"), "{planned}");
     assert!(tmp.path().join("plan.png").is_file());
 }
+
+/// A user's mesh of a held-out mug — millimetres, y-up, turned and moved —
+/// is imported into an assets folder, registered, and planned for by id;
+/// importing over it, or over a shipped id, is refused with the fix.
+#[test]
+fn a_users_mug_mesh_is_imported_registered_and_planned_for() {
+    use lhgd_engine::geometry::{Rot, Vec3, pose};
+    use lhgd_engine::scene::AssetLibrary;
+    use lhgd_engine::scene::mesh::TriMesh;
+
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| lhgd().args(args).current_dir(tmp.path()).output().unwrap();
+    let ok = |args: &[&str]| {
+        let out = run(args);
+        assert!(
+            out.status.success(),
+            "lhgd {args:?}:\n{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    ok(&[
+        "assets",
+        "--train-mugs",
+        "1",
+        "--unseen-mugs",
+        "1",
+        "--out-of-family-mugs",
+        "1",
+    ]);
+    let lib = AssetLibrary::load(&repo_assets()).unwrap();
+    let mug = lib.mug("mug_unseen_003").unwrap();
+    // Upright in its y-up file, the handle turned 2 rad away from +x, moved.
+    let placed = pose(Rot::from_rotation_z(2.0), Vec3::new(0.05, -0.2, 0.3));
+    let y_up = Rot::from_rotation_x(-std::f32::consts::FRAC_PI_2);
+    let file = TriMesh {
+        vertices: mug
+            .mesh
+            .vertices
+            .iter()
+            .map(|&v| y_up * placed.transform_point(v) * 1000.0)
+            .collect(),
+        triangles: mug.mesh.triangles.clone(),
+    };
+    std::fs::write(tmp.path().join("my cup.obj"), file.to_obj("scanned")).unwrap();
+    let imported = ok(&["mug", "import", "my cup.obj", "--up", "y"]);
+    for needle in [
+        "mug `my_cup`",
+        "units: mm",
+        "handle opening",
+        "registered in assets/index.json",
+    ] {
+        assert!(imported.contains(needle), "{needle:?} in\n{imported}");
+    }
+    let index = std::fs::read_to_string(tmp.path().join("assets/index.json")).unwrap();
+    assert!(
+        index.contains("\"my_cup\"") && index.contains("\"user\""),
+        "{index}"
+    );
+    let weights = repo_assets().join("weights/lhgd");
+    let planned = ok(&[
+        "plan",
+        "--mug",
+        "my_cup",
+        "--k",
+        "2",
+        "--weights",
+        weights.to_str().unwrap(),
+    ]);
+    assert!(planned.contains("2 candidates"), "{planned}");
+    // Again under the same id: refused unless --force; a shipped id: refused.
+    let again = run(&["mug", "import", "my cup.obj"]);
+    let msg = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success() && msg.contains("--force"), "{msg}");
+    ok(&["mug", "import", "my cup.obj", "--force"]);
+    let shipped = run(&["mug", "import", "my cup.obj", "--id", "mug_train_000"]);
+    let msg = String::from_utf8_lossy(&shipped.stderr);
+    assert!(
+        !shipped.status.success() && msg.contains("shipped train mug"),
+        "{msg}"
+    );
+    let bad = run(&["mug", "import", "my cup.obj", "--id", "a/b"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("letters, digits"));
+}

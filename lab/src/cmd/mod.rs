@@ -25,6 +25,7 @@ pub mod assets;
 pub mod dataset;
 pub mod demo;
 pub mod eval;
+pub mod mug;
 pub mod plan;
 pub mod show_scene;
 pub mod train;
