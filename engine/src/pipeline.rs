@@ -385,6 +385,21 @@ impl Pipeline {
         })
     }
 
+    /// Serve one more mug as known (e.g. one brought in by
+    /// [`crate::scene::import`] after load): its GDC model is built on the
+    /// first request that names it. Refused when the id is taken.
+    pub fn add_known_mug(&mut self, mug: crate::scene::Mug) -> Result<(), LoadError> {
+        let id = mug.meta.id.clone();
+        if self.assets.mug(&id).is_ok() {
+            return Err(LoadError::Config(format!(
+                "mug id `{id}` is already in the library"
+            )));
+        }
+        self.assets.mugs.push(mug);
+        self.known.insert(id, OnceLock::new());
+        Ok(())
+    }
+
     /// Served rack ids.
     pub fn racks(&self) -> &[String] {
         &self.racks

@@ -2,6 +2,7 @@
 //! physics (rapier) and the dataset made with it.
 //! rapier lives in this crate only (ARCHITECTURE.md).
 
+pub mod awkward;
 pub mod cmd;
 pub mod dataset;
 pub mod judge;

@@ -278,8 +278,19 @@ fn eval_quick_writes_every_table_with_computed_numbers_and_keeps_the_commentary(
         }
     }
     assert_eq!(rows("fig9").len(), 5);
-    // Two blocks (unseen, out of family) of six settings.
-    assert_eq!(rows("settings").len(), 12);
+    // Two blocks (unseen, out of family) of seven settings.
+    assert_eq!(rows("settings").len(), 14);
+    // The imported-mesh row ran on imported meshes, not refused for want of one.
+    assert!(md.contains("*Imported meshes*: 1 of 1 mugs imported"), "{md}");
+    let imported = rows("settings")
+        .into_iter()
+        .find(|r| {
+            r["label"]
+                .as_str()
+                .is_some_and(|s| s.contains("imported from an awkward file"))
+        })
+        .expect("an imported-mesh row");
+    assert_eq!(imported["rejected"], 0.0, "{imported}");
     // The wrong instruction is refused every time; the right ones are answered.
     let t3 = rows("table3");
     assert_eq!(t3.len(), 5);

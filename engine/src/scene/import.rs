@@ -789,7 +789,12 @@ fn decompose(shells: &[TriMesh], resolution: u32) -> Vec<Vec<P3>> {
                 .compute_exact_convex_hulls(&s.vertices, &s.triangles)
                 .into_iter()
                 .map(|(pts, _)| pts.into_iter().map(to_p3).collect::<Vec<P3>>())
-                .filter(|pts| pts.len() >= 4)
+                // A sliver hull can turn flat once rounded to micrometres as
+                // stored; it holds no volume, so it is dropped.
+                .filter(|pts| {
+                    crate::scene::solid::ConvexPart::from_points(&pts.iter().map(to_vec).collect::<Vec<_>>())
+                        .is_some()
+                })
                 .collect::<Vec<_>>()
         })
         .collect()

@@ -26,6 +26,7 @@ use lhgd_engine::geometry::{Pose, Vec3, compose, geodesic_deg, inverse, pose, po
 use lhgd_engine::language::{ARBITRARY, sentence};
 use lhgd_engine::model::CONFIG_FILE;
 use lhgd_engine::pipeline::{Candidate, GoalQuery, Instruction, Pipeline, PipelineConfig};
+use lhgd_engine::scene::import::{ImportOptions, import_mug};
 use lhgd_engine::scene::mug::MugSplit;
 use lhgd_engine::scene::success::{OVERLAP_TOL, hook_through_handle};
 use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, Rack};
@@ -34,6 +35,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
+use crate::awkward;
 use crate::dataset::demos::{DemoParams, Variant, demos_for_pair, pair_rng};
 use crate::dataset::samples::{CloudOptions, Placement, RandomScene};
 use crate::judge::{MeshSolid, clear_by, penetration};
@@ -120,16 +122,32 @@ enum Given {
 struct Setting {
     cloud: Cloud,
     given: Given,
-    /// The pipeline is given the mug's id, so GDC checks collisions with its
-    /// exact mesh: privileged (a user's mug has no mesh).
-    known_mesh: bool,
+    /// What GDC checks collisions with.
+    mesh: MeshGiven,
+}
+
+/// The collision model of a trial's mug.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum MeshGiven {
+    /// None: the completed cloud (a user's mug without a mesh).
+    Unknown,
+    /// The mug's exact mesh: privileged.
+    Exact,
+    /// The mug's mesh written in an awkward form (`lab::awkward`) and brought
+    /// back by `lhgd mug import`: what a user with a mesh of their mug has.
+    Imported,
+}
+
+/// The id an imported copy of mug `id` is served under.
+fn imported_id(id: &str) -> String {
+    format!("{id}_imported")
 }
 
 /// The user's setting, the primary one: their own mug (no mesh), one camera view, pose given.
 const USER: Setting = Setting {
     cloud: Cloud::SingleView,
     given: Given::True,
-    known_mesh: false,
+    mesh: MeshGiven::Unknown,
 };
 
 impl Setting {
@@ -143,10 +161,10 @@ impl Setting {
             Given::Perturbed => "pose off by 5°/5 mm",
             Given::Estimated => "pose estimated",
         };
-        let mesh = if self.known_mesh {
-            "known mesh (privileged)"
-        } else {
-            "unknown mug"
+        let mesh = match self.mesh {
+            MeshGiven::Exact => "known mesh (privileged)",
+            MeshGiven::Unknown => "unknown mug",
+            MeshGiven::Imported => "mesh imported from an awkward file",
         };
         let privileged = if self.cloud == Cloud::Full {
             " (privileged)"
@@ -504,7 +522,11 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         rack: t.rack.clone(),
         rack_pose,
         mug_pose: given,
-        known_mug: t.setting.known_mesh.then(|| t.mug.clone()),
+        known_mug: match t.setting.mesh {
+            MeshGiven::Unknown => None,
+            MeshGiven::Exact => Some(t.mug.clone()),
+            MeshGiven::Imported => Some(imported_id(&t.mug)),
+        },
         instruction: t.instruction.clone(),
         cloud,
         k,
@@ -588,6 +610,107 @@ fn load(assets: &Path, weights: &Path, gdc: GdcParams) -> Result<Pipeline> {
         ..PipelineConfig::defaults(assets.to_path_buf(), weights.to_path_buf())
     };
     Pipeline::load(cfg, &Device::flex()).with_context(|| format!("loading {}", weights.display()))
+}
+
+/// One held-out mug written in an awkward form and imported back.
+struct ImportRecord {
+    mug: String,
+    form: String,
+    /// The imported frame's error against the true one (°, mm), or why the
+    /// import failed.
+    outcome: std::result::Result<(f64, f64), String>,
+}
+
+/// Write each of `mugs` in one of [`awkward::FORMS`] (cycled, each at its own
+/// seeded random pose), import it with `lhgd mug import`'s code, and return
+/// the imported mugs (served as [`imported_id`]) with a record per mug.
+fn import_held_out(mugs: &[&Mug], seed: u64, resolution: u32) -> Result<(Vec<Mug>, Vec<ImportRecord>)> {
+    let dir = std::env::temp_dir().join(format!("lhgd-eval-import-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let bar = progress(mugs.len(), "importing held-out mugs from awkward files");
+    let done: Vec<(Option<Mug>, ImportRecord)> = mugs
+        .par_iter()
+        .enumerate()
+        .map(|(i, mug)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream(i as u64);
+            let form = awkward::FORMS[i % awkward::FORMS.len()];
+            let record = |outcome| ImportRecord {
+                mug: mug.meta.id.clone(),
+                form: form.describe(),
+                outcome,
+            };
+            let written = match awkward::write(mug, form, &dir, &mug.meta.id, &mut rng) {
+                Ok(w) => w,
+                Err(e) => return (None, record(Err(e.to_string()))),
+            };
+            let opts = ImportOptions {
+                vhacd_resolution: resolution,
+                ..ImportOptions::new(&imported_id(&mug.meta.id))
+            };
+            let out = match import_mug(&written.path, &opts) {
+                Ok(imp) => {
+                    let e = compose(&imp.file_to_mug, &written.mug_to_file);
+                    let err = (
+                        geodesic_deg(e.rotation, lhgd_engine::geometry::Rot::IDENTITY) as f64,
+                        e.translation.length() as f64 * 1e3,
+                    );
+                    (Some(imp.mug), record(Ok(err)))
+                }
+                Err(e) => (None, record(Err(e.to_string()))),
+            };
+            bar.inc(1);
+            out
+        })
+        .collect();
+    bar.finish_and_clear();
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mugs, records): (Vec<_>, Vec<_>) = done.into_iter().unzip();
+    Ok((mugs.into_iter().flatten().collect(), records))
+}
+
+/// One line per split of how the imports went.
+fn import_summary(records: &[ImportRecord], of: &[&Mug]) -> String {
+    let mine: Vec<&ImportRecord> = records
+        .iter()
+        .filter(|r| of.iter().any(|m| m.meta.id == r.mug))
+        .collect();
+    let mut ok: Vec<(f64, f64)> = mine
+        .iter()
+        .filter_map(|r| r.outcome.as_ref().ok().copied())
+        .collect();
+    ok.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let (mut deg, mut mm): (Vec<f64>, Vec<f64>) = ok.iter().copied().unzip();
+    let (worst_deg, worst_mm) = (
+        deg.iter().copied().fold(0.0, f64::max),
+        mm.iter().copied().fold(0.0, f64::max),
+    );
+    let mut forms: Vec<&str> = mine.iter().map(|r| r.form.as_str()).collect();
+    forms.sort_unstable();
+    forms.dedup();
+    let mut s = format!(
+        "*Imported meshes*: {} of {} mugs imported from files written as {}; the imported frame is off the true one by {:.2}° / {:.2} mm (median), {:.2}° / {:.2} mm (worst).",
+        ok.len(),
+        mine.len(),
+        forms.join("; "),
+        med(&mut deg),
+        med(&mut mm),
+        worst_deg,
+        worst_mm
+    );
+    for r in mine.iter().filter(|r| r.outcome.is_err()) {
+        s += &format!(
+            " {} ({}) failed: {}.",
+            r.mug,
+            r.form,
+            r.outcome.as_ref().err().map_or("", |e| e.as_str())
+        );
+    }
+    s + "\n\n"
 }
 
 /// What a model's `config.json` says it was trained on, checked against the
@@ -719,6 +842,8 @@ struct Bench<'a> {
     nolang: Option<Pipeline>,
     demos: Demos,
     judges: Judges,
+    /// The held-out mugs brought back from awkward files (the imported-mesh row).
+    imports: Vec<ImportRecord>,
 }
 
 /// The sentence naming `label`, as a case of an experiment.
@@ -795,29 +920,37 @@ impl Bench<'_> {
                 ..self.gdc.clone()
             },
         )?;
-        let s = |cloud, given, known_mesh| Setting {
-            cloud,
-            given,
-            known_mesh,
-        };
+        let s = |cloud, given, mesh| Setting { cloud, given, mesh };
+        // (setting, P = 8 proposals, seed base). The imported-mesh row shares
+        // the primary row's seeds: the same scenes and clouds, only the
+        // collision model differs.
         let settings = [
-            (USER, false),
-            (s(Cloud::SingleView, Given::Estimated, false), false),
-            (s(Cloud::SingleView, Given::Perturbed, false), false),
-            (USER, true),
-            (s(Cloud::Full, Given::True, false), false),
-            (s(Cloud::Full, Given::True, true), false),
+            (USER, false, 10),
+            (s(Cloud::SingleView, Given::True, MeshGiven::Imported), false, 10),
+            (
+                s(Cloud::SingleView, Given::Estimated, MeshGiven::Unknown),
+                false,
+                11,
+            ),
+            (
+                s(Cloud::SingleView, Given::Perturbed, MeshGiven::Unknown),
+                false,
+                12,
+            ),
+            (USER, true, 13),
+            (s(Cloud::Full, Given::True, MeshGiven::Unknown), false, 14),
+            (s(Cloud::Full, Given::True, MeshGiven::Exact), false, 15),
         ];
         let mut js = Vec::new();
-        body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples; *handle in view* = the trials whose cloud shows the handle (≥ 10 points on the free part of its tube, from the true geometry: `judge::handle_seen`), and SR_total among those and among the others — a camera behind the mug shows no handle to thread. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
+        body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples; *handle in view* = the trials whose cloud shows the handle (≥ 10 points on the free part of its tube, from the true geometry: `judge::handle_seen`), and SR_total among those and among the others — a camera behind the mug shows no handle to thread. The *mesh imported from an awkward file* row runs the primary row's trials (same seeds, scenes and clouds) with a mesh of the mug as a user would have it — written in millimetres or centimetres, y-up or turned anywhere, as STL or OBJ, some with an open rim (`lab::awkward`) — and brought back by `lhgd mug import`'s code: GDC checks collisions with that mesh; the judge still judges the real mug. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
         for (split, mugs) in [
             ("unseen instances", &self.unseen),
             ("out-of-family mugs", &self.ood),
         ] {
             let mut rows = Vec::new();
             let mut flag_rows = Vec::new();
-            for (i, &(setting, proposals)) in settings.iter().enumerate() {
-                let t = self.trials_for(mugs, &self.racks, &each_hook, 10 + i as u64, setting);
+            for (i, &(setting, proposals, base)) in settings.iter().enumerate() {
+                let t = self.trials_for(mugs, &self.racks, &each_hook, base, setting);
                 let mut label = setting.label();
                 if proposals {
                     label += ", P = 8 GDC proposals";
@@ -867,6 +1000,7 @@ impl Bench<'_> {
                 mugs.len(),
                 self.racks.len()
             );
+            body += &import_summary(&self.imports, mugs);
             body += &md_table(
                 &[
                     "setting",
@@ -1236,7 +1370,23 @@ pub fn run(o: &Args) -> Result<String> {
         models.push(provenance(&dir, &library, &held_out)?);
         load(&o.assets, &dir, gdc.clone()).map(Some)
     };
-    let lhgd = model("lhgd")?.with_context(|| format!("{}/lhgd: no model", o.models.display()))?;
+    let mut lhgd = model("lhgd")?.with_context(|| format!("{}/lhgd: no model", o.models.display()))?;
+    // The imported-mesh row: every held-out mug written in an awkward form
+    // and imported back, served as a known mug beside the original.
+    let imports = if want("settings") {
+        let resolution = if o.quick {
+            48
+        } else {
+            ImportOptions::new("").vhacd_resolution
+        };
+        let (mugs, records) = import_held_out(&held_out, o.seed, resolution)?;
+        for m in mugs {
+            lhgd.add_known_mug(m)?;
+        }
+        records
+    } else {
+        Vec::new()
+    };
     let regression = model("regression")?;
     let ds1 = model("lhgd_ds1")?;
     let regression_ds1 = model("regression_ds1")?;
@@ -1265,6 +1415,7 @@ pub fn run(o: &Args) -> Result<String> {
         nolang,
         demos,
         judges,
+        imports,
     };
     let mut json_out = serde_json::Map::new();
     let mut body = String::new();

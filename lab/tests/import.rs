@@ -5,92 +5,19 @@
 //! own frame (≤ 1 mm, ≤ 1°) and give the same success verdicts as the
 //! original; each form it cannot repair must fail with a message naming it.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use lhgd_engine::geometry::{Pose, Rot, Vec3, compose, geodesic_deg, inverse, pose, random_rotation};
+use lhgd::awkward::{FORMS, write};
+use lhgd_engine::geometry::{Pose, Rot, Vec3, compose, geodesic_deg, inverse, pose};
 use lhgd_engine::scene::import::{ImportError, ImportOptions, Units, UpAxis, import_mug};
 use lhgd_engine::scene::mesh::TriMesh;
 use lhgd_engine::scene::mug::MugSplit;
 use lhgd_engine::scene::success::verdict;
 use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, hang_pose};
-use lhgd_tests::committed_assets;
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 
-/// How a test writes a mesh.
-#[derive(Debug, Clone, Copy)]
-struct Form {
-    /// File units per metre.
-    per_metre: f32,
-    y_up: bool,
-    stl: bool,
-    open_rim: bool,
-}
-
-/// ASCII STL: shared vertices are repeated per facet, as exporters write them.
-fn stl_text(mesh: &TriMesh) -> String {
-    let mut s = String::from("solid mug\n");
-    for t in &mesh.triangles {
-        s.push_str(" facet normal 0 0 0\n  outer loop\n");
-        for &i in t {
-            let v = mesh.vertices[i as usize];
-            let _ = writeln!(s, "   vertex {} {} {}", v.x, v.y, v.z);
-        }
-        s.push_str("  endloop\n endfacet\n");
-    }
-    s.push_str("endsolid mug\n");
-    s
-}
-
-/// The rim's faces (all three corners at the mug's top) removed: the outer
-/// and inner walls end in two open loops, as in a mesh exported without them.
-fn without_rim(mesh: &TriMesh) -> TriMesh {
-    let top = mesh
-        .vertices
-        .iter()
-        .map(|v| v.z)
-        .fold(f32::NEG_INFINITY, f32::max);
-    let at_top = |i: u32| (mesh.vertices[i as usize].z - top).abs() < 1e-6;
-    TriMesh {
-        vertices: mesh.vertices.clone(),
-        triangles: mesh
-            .triangles
-            .iter()
-            .copied()
-            .filter(|t| !t.iter().all(|&i| at_top(i)))
-            .collect(),
-    }
-}
-
-/// Write `mug` placed at `placed` (metres) in `form`; returns the file.
-fn write(mug: &Mug, placed: &Pose, form: Form, dir: &Path, name: &str) -> PathBuf {
-    let base = if form.open_rim {
-        without_rim(&mug.mesh)
-    } else {
-        mug.mesh.clone()
-    };
-    // A y-up file holds z-up coordinates turned −90° about x (z → y).
-    let up = if form.y_up {
-        Rot::from_rotation_x(-std::f32::consts::FRAC_PI_2)
-    } else {
-        Rot::IDENTITY
-    };
-    let file = TriMesh {
-        vertices: base
-            .vertices
-            .iter()
-            .map(|&v| up * placed.transform_point(v) * form.per_metre)
-            .collect(),
-        triangles: base.triangles.clone(),
-    };
-    let path = dir.join(format!("{name}.{}", if form.stl { "stl" } else { "obj" }));
-    let text = if form.stl {
-        stl_text(&file)
-    } else {
-        file.to_obj("a user's mug")
-    };
-    std::fs::write(&path, text).unwrap();
-    path
+fn committed_assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")
 }
 
 /// Success verdicts of the same physical placements of two models of a mug:
@@ -134,32 +61,6 @@ fn awkward_meshes_of_held_out_mugs_import_to_their_own_frame_and_verdicts() {
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    let forms = [
-        Form {
-            per_metre: 1000.0,
-            y_up: true,
-            stl: false,
-            open_rim: false,
-        },
-        Form {
-            per_metre: 100.0,
-            y_up: false,
-            stl: true,
-            open_rim: false,
-        },
-        Form {
-            per_metre: 1.0,
-            y_up: false,
-            stl: false,
-            open_rim: true,
-        },
-        Form {
-            per_metre: 1000.0,
-            y_up: true,
-            stl: true,
-            open_rim: true,
-        },
-    ];
     let mugs: Vec<&Mug> = lib
         .split(MugSplit::Unseen)
         .take(4)
@@ -167,39 +68,23 @@ fn awkward_meshes_of_held_out_mugs_import_to_their_own_frame_and_verdicts() {
         .collect();
     let mut worst = (0.0f32, 0.0f32);
     for (k, mug) in mugs.iter().enumerate() {
-        let form = forms[k % forms.len()];
-        // Anywhere: turned about every axis (the handle pointing anywhere),
-        // moved up to 20 cm.
-        let placed = pose(
-            random_rotation(&mut rng),
-            Vec3::new(
-                rng.random_range(-0.2..0.2),
-                rng.random_range(-0.2..0.2),
-                rng.random_range(-0.2..0.2),
-            ),
-        );
-        let path = write(mug, &placed, form, dir.path(), &mug.meta.id);
+        let form = FORMS[k % FORMS.len()];
+        let written = write(mug, form, dir.path(), &mug.meta.id, &mut rng).unwrap();
+        let path = &written.path;
         // A coarser decomposition than the default keeps the test quick; the
         // verdicts must agree even so.
         let opts = ImportOptions {
             vhacd_resolution: 64,
             ..ImportOptions::new(&format!("imported_{k}"))
         };
-        let imported = import_mug(&path, &opts).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        // The file's point `f` is `placed(v)·per_metre` (turned for y-up); the
-        // import maps it to `file_to_mug(scale·f)`: composed, the original's
-        // frame to the imported one's.
+        let imported = import_mug(path, &opts).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         assert!(
             (imported.scale * form.per_metre - 1.0).abs() < 1e-6,
             "{:?}",
             imported.report
         );
-        let up = if form.y_up {
-            pose(Rot::from_rotation_x(-std::f32::consts::FRAC_PI_2), Vec3::ZERO)
-        } else {
-            Pose::IDENTITY
-        };
-        let orig_to_imp = compose(&imported.file_to_mug, &compose(&up, &placed));
+        // Composed, the original's frame to the imported one's.
+        let orig_to_imp = compose(&imported.file_to_mug, &written.mug_to_file);
         let deg = geodesic_deg(orig_to_imp.rotation, Rot::IDENTITY);
         let mm = orig_to_imp.translation.length() * 1000.0;
         worst = (worst.0.max(deg), worst.1.max(mm));
