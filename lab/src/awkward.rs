@@ -53,10 +53,12 @@ pub const FORMS: [Form; 4] = [
 impl Form {
     /// "mm, y-up, STL, open rim".
     pub fn describe(&self) -> String {
-        let units = match self.per_metre {
-            u if u == 1000.0 => "mm",
-            u if u == 100.0 => "cm",
-            _ => "m",
+        let units = if self.per_metre == 1000.0 {
+            "mm"
+        } else if self.per_metre == 100.0 {
+            "cm"
+        } else {
+            "m"
         };
         let mut s = format!(
             "{units}, {}, {}",
