@@ -197,6 +197,15 @@ fn meshes_that_cannot_be_repaired_fail_with_what_and_where() {
     let p = dir.path().join("holes.obj");
     std::fs::write(&p, holed(&[n / 7, n / 3, n / 2]).to_obj("holes")).unwrap();
     expect(&p, &opts, &["is open", "3 holes", "Fill Holes"]);
+    // A handle whose opening admits no hook: reach and span shrunk until the
+    // free disk is about 3 mm in radius, below the thinnest hook's 5 mm.
+    let mut tight = mug.meta.params.clone().expect("a procedural mug");
+    tight.handle_reach = 2.0 * tight.handle_radius + 0.006;
+    tight.handle_span = 2.0 * tight.handle_radius + 0.012;
+    let p = dir.path().join("tight.obj");
+    std::fs::write(&p, tight.build().mesh.to_obj("tight handle")).unwrap();
+    let e = expect(&p, &opts, &["clearance", "thinnest hook", "cannot hang"]);
+    assert!(matches!(e, ImportError::OpeningTooSmall { .. }), "{e:?}");
     // A mug the size of a house, and one the size of a grain of sand.
     for (name, k) in [("house", 1.0e5), ("sand", 0.001)] {
         let big = TriMesh {
