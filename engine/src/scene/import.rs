@@ -589,18 +589,35 @@ fn outer_wall_centre(points: &[Vec3], from: Real, to: Real) -> Option<Vec3> {
     Some(Vec3::new(cx as Real, cy as Real, z))
 }
 
-/// Azimuth (about +z) of the handle: the mean direction of the vertices that
-/// stand out of the body the most (the outer tenth by radius).
+/// Azimuth (about +z) of the handle, near +x after the estimate: the mean
+/// direction of the vertices that stand out of the body by more than 3 mm,
+/// the body's radius per 4 mm band being the largest radius of the vertices
+/// on the far side (|azimuth| > 90°: the outer wall there). Outermost vertices alone would not do: a
+/// flared rim can stand farther out than a low handle. 0 when none stand out.
 fn handle_yaw(mesh: &TriMesh) -> Real {
-    let mut by_r: Vec<(Real, Vec3)> = mesh
+    let band = |z: Real| (z / 0.004).floor() as i32;
+    let mut far: HashMap<i32, Vec<Real>> = HashMap::new();
+    for v in &mesh.vertices {
+        if v.y.atan2(v.x).abs() > std::f32::consts::FRAC_PI_2 {
+            far.entry(band(v.z)).or_default().push(v.x.hypot(v.y));
+        }
+    }
+    let body: HashMap<i32, Real> = far
+        .into_iter()
+        .map(|(k, r)| (k, r.into_iter().fold(0.0, Real::max)))
+        .collect();
+    let mean: Vec3 = mesh
         .vertices
         .iter()
-        .map(|v| (Vec3::new(v.x, v.y, 0.0).length(), Vec3::new(v.x, v.y, 0.0)))
-        .collect();
-    by_r.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let take = (by_r.len() / 10).max(1);
-    let mean: Vec3 = by_r[..take].iter().map(|(_, v)| v.normalize_or(Vec3::X)).sum();
-    mean.y.atan2(mean.x)
+        .filter(|v| v.y.atan2(v.x).abs() < std::f32::consts::FRAC_PI_2)
+        .filter(|v| body.get(&band(v.z)).is_some_and(|&r| v.x.hypot(v.y) > r + 0.003))
+        .map(|v| Vec3::new(v.x, v.y, 0.0).normalize_or(Vec3::X))
+        .sum();
+    if mean.length() < 1e-6 {
+        0.0
+    } else {
+        mean.y.atan2(mean.x)
+    }
 }
 
 /// The boundary loops of a shell: vertex cycles along edges used once.
