@@ -194,6 +194,12 @@ pub enum ImportError {
         "{path}: the body's axis is {degrees:.0}° from the --up axis you gave; check --up (or use --up auto)"
     )]
     UpDisagrees { path: PathBuf, degrees: Real },
+    #[error("{path}: {why} (VHACD resolution {resolution}); simplify or remesh the mesh and try again")]
+    Decomposition {
+        path: PathBuf,
+        why: String,
+        resolution: u32,
+    },
 }
 
 /// What an import made and what it did to get there.
@@ -471,8 +477,12 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
     // 7. Solid: per-shell VHACD, raised once if it closes the opening.
     let handle = HandleLoop::new(handle_loop.iter().map(to_vec).collect());
     let mut resolution = opts.vhacd_resolution;
-    let (parts, solid_clearance) = loop {
-        let parts = decompose(&shells, resolution);
+    let (parts, solid_clearance, dropped) = loop {
+        let (parts, dropped) = decompose(&shells, resolution).map_err(|why| ImportError::Decomposition {
+            path: path.into(),
+            why,
+            resolution,
+        })?;
         let solid = crate::scene::solid::Solid {
             parts: parts
                 .iter()
@@ -483,7 +493,7 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
         };
         let c = find_opening(&handle, &solid).clearance;
         if c >= THINNEST_HOOK_RADIUS.min(opening.clearance - 0.001) {
-            break (parts, c);
+            break (parts, c, dropped);
         }
         if resolution >= 2 * opts.vhacd_resolution {
             return Err(ImportError::DecompositionClosesOpening {
@@ -496,9 +506,14 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
         resolution *= 2;
     };
     report.push(format!(
-        "collision model: {} convex parts (VHACD resolution {resolution}), {:.1} mm of the opening's clearance kept",
+        "collision model: {} convex parts (VHACD resolution {resolution}), {:.1} mm of the opening's clearance kept{}",
         parts.len(),
-        solid_clearance * 1000.0
+        solid_clearance * 1000.0,
+        if dropped > 0 {
+            format!("; {dropped} flat sliver parts dropped")
+        } else {
+            String::new()
+        }
     ));
     // 8. Mass.
     let volume: Real = shells.iter().map(|s| s.signed_volume()).sum();
@@ -791,30 +806,38 @@ fn newell(pts: &[Vec3]) -> Vec3 {
 }
 
 /// VHACD per shell, with exact hulls of the triangles each part covers (voxel
-/// hulls bulge by up to a voxel and close small openings).
-fn decompose(shells: &[TriMesh], resolution: u32) -> Vec<Vec<P3>> {
+/// hulls bulge by up to a voxel and close small openings). The hulls are
+/// built here rather than by parry's `compute_exact_convex_hulls`, which
+/// unwraps a failed hull (a flat sliver of a part) and panics; such a part
+/// holds no volume and is dropped. Returns the parts and how many were
+/// dropped; a shell parry's decomposition itself panics on is an error.
+fn decompose(shells: &[TriMesh], resolution: u32) -> Result<(Vec<Vec<P3>>, usize), String> {
+    use crate::scene::solid::ConvexPart;
     let params = parry3d::transformation::vhacd::VHACDParameters {
         resolution,
         concavity: 0.002,
         max_convex_hulls: 64,
         ..Default::default()
     };
-    shells
-        .iter()
-        .flat_map(|s| {
+    let (mut parts, mut dropped) = (Vec::new(), 0);
+    for (i, s) in shells.iter().enumerate() {
+        let points = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             parry3d::transformation::vhacd::VHACD::decompose(&params, &s.vertices, &s.triangles, true)
-                .compute_exact_convex_hulls(&s.vertices, &s.triangles)
-                .into_iter()
-                .map(|(pts, _)| pts.into_iter().map(to_p3).collect::<Vec<P3>>())
-                // A sliver hull can turn flat once rounded to micrometres as
-                // stored; it holds no volume, so it is dropped.
-                .filter(|pts| {
-                    crate::scene::solid::ConvexPart::from_points(&pts.iter().map(to_vec).collect::<Vec<_>>())
-                        .is_some()
-                })
-                .collect::<Vec<_>>()
-        })
-        .collect()
+                .compute_primitive_intersections(&s.vertices, &s.triangles)
+        }))
+        .map_err(|_| format!("the convex decomposition of shell {} failed inside parry", i + 1))?;
+        for pts in points {
+            // Stored rounded to micrometres, so the rounded points must make a hull too.
+            let hull = ConvexPart::from_points(&pts)
+                .map(|p| p.points().iter().map(|&v| to_p3(v)).collect::<Vec<P3>>())
+                .filter(|r| ConvexPart::from_points(&r.iter().map(to_vec).collect::<Vec<_>>()).is_some());
+            match hull {
+                Some(h) => parts.push(h),
+                None => dropped += 1,
+            }
+        }
+    }
+    Ok((parts, dropped))
 }
 
 /// The handle opening found in the slice.
