@@ -478,11 +478,19 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
     let handle = HandleLoop::new(handle_loop.iter().map(to_vec).collect());
     let mut resolution = opts.vhacd_resolution;
     let (parts, solid_clearance, dropped) = loop {
-        let (parts, dropped) = decompose(&shells, resolution).map_err(|why| ImportError::Decomposition {
-            path: path.into(),
-            why,
-            resolution,
-        })?;
+        // parry's decomposition can fail on a degenerate clipping hull; another
+        // voxel grid (a slightly finer one) avoids that cut.
+        let (parts, dropped) = match decompose(&shells, resolution) {
+            Ok(d) => d,
+            Err(_) => {
+                resolution += 8;
+                decompose(&shells, resolution).map_err(|why| ImportError::Decomposition {
+                    path: path.into(),
+                    why,
+                    resolution,
+                })?
+            }
+        };
         let solid = crate::scene::solid::Solid {
             parts: parts
                 .iter()
@@ -810,7 +818,9 @@ fn newell(pts: &[Vec3]) -> Vec3 {
 /// built here rather than by parry's `compute_exact_convex_hulls`, which
 /// unwraps a failed hull (a flat sliver of a part) and panics; such a part
 /// holds no volume and is dropped. Returns the parts and how many were
-/// dropped; a shell parry's decomposition itself panics on is an error.
+/// dropped; a shell parry's decomposition itself panics on is an error (the
+/// caller retries once on a finer grid). The panic is caught, not silenced:
+/// a command line that wants a quiet terminal sets its own panic hook.
 fn decompose(shells: &[TriMesh], resolution: u32) -> Result<(Vec<Vec<P3>>, usize), String> {
     use crate::scene::solid::ConvexPart;
     let params = parry3d::transformation::vhacd::VHACDParameters {

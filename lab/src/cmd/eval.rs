@@ -628,41 +628,43 @@ fn import_held_out(mugs: &[&Mug], seed: u64, resolution: u32) -> Result<(Vec<Mug
     let dir = std::env::temp_dir().join(format!("lhgd-eval-import-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let bar = progress(mugs.len(), "importing held-out mugs from awkward files");
-    let done: Vec<(Option<Mug>, ImportRecord)> = mugs
-        .par_iter()
-        .enumerate()
-        .map(|(i, mug)| {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            rng.set_stream(i as u64);
-            let form = awkward::FORMS[i % awkward::FORMS.len()];
-            let record = |outcome| ImportRecord {
-                mug: mug.meta.id.clone(),
-                form: form.describe(),
-                outcome,
-            };
-            let written = match awkward::write(mug, form, &dir, &mug.meta.id, &mut rng) {
-                Ok(w) => w,
-                Err(e) => return (None, record(Err(e.to_string()))),
-            };
-            let opts = ImportOptions {
-                vhacd_resolution: resolution,
-                ..ImportOptions::new(&imported_id(&mug.meta.id))
-            };
-            let out = match import_mug(&written.path, &opts) {
-                Ok(imp) => {
-                    let e = compose(&imp.file_to_mug, &written.mug_to_file);
-                    let err = (
-                        geodesic_deg(e.rotation, lhgd_engine::geometry::Rot::IDENTITY) as f64,
-                        e.translation.length() as f64 * 1e3,
-                    );
-                    (Some(imp.mug), record(Ok(err)))
-                }
-                Err(e) => (None, record(Err(e.to_string()))),
-            };
-            bar.inc(1);
-            out
-        })
-        .collect();
+    // The import catches parry's panics; their messages would only clutter the log.
+    let done: Vec<(Option<Mug>, ImportRecord)> = super::without_panic_messages(|| {
+        mugs.par_iter()
+            .enumerate()
+            .map(|(i, mug)| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(i as u64);
+                let form = awkward::FORMS[i % awkward::FORMS.len()];
+                let record = |outcome| ImportRecord {
+                    mug: mug.meta.id.clone(),
+                    form: form.describe(),
+                    outcome,
+                };
+                let written = match awkward::write(mug, form, &dir, &mug.meta.id, &mut rng) {
+                    Ok(w) => w,
+                    Err(e) => return (None, record(Err(e.to_string()))),
+                };
+                let opts = ImportOptions {
+                    vhacd_resolution: resolution,
+                    ..ImportOptions::new(&imported_id(&mug.meta.id))
+                };
+                let out = match import_mug(&written.path, &opts) {
+                    Ok(imp) => {
+                        let e = compose(&imp.file_to_mug, &written.mug_to_file);
+                        let err = (
+                            geodesic_deg(e.rotation, lhgd_engine::geometry::Rot::IDENTITY) as f64,
+                            e.translation.length() as f64 * 1e3,
+                        );
+                        (Some(imp.mug), record(Ok(err)))
+                    }
+                    Err(e) => (None, record(Err(e.to_string()))),
+                };
+                bar.inc(1);
+                out
+            })
+            .collect()
+    });
     bar.finish_and_clear();
     let _ = std::fs::remove_dir_all(&dir);
     let (mugs, records): (Vec<_>, Vec<_>) = done.into_iter().unzip();

@@ -30,6 +30,18 @@ pub mod plan;
 pub mod show_scene;
 pub mod train;
 
+/// Run `f` with the panic hook silenced: parry's mesh decomposition can panic
+/// inside `lhgd mug import` (the import catches it and answers an error, after
+/// one retry), and the default hook would print that panic, with a backtrace,
+/// above the clear message. The hook is the process's; it is restored after.
+pub fn without_panic_messages<T>(f: impl FnOnce() -> T) -> T {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let out = f();
+    std::panic::set_hook(hook);
+    out
+}
+
 /// The flags of a command that loads one model.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ModelArgs {

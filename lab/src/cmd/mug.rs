@@ -172,7 +172,7 @@ fn import(a: &ImportArgs) -> Result<String> {
         a.path.display()
     ));
     spinner.enable_steady_tick(Duration::from_millis(120));
-    let imported = import_mug(&a.path, &opts);
+    let imported = super::without_panic_messages(|| import_mug(&a.path, &opts));
     spinner.finish_and_clear();
     let imported = imported?;
     let files = imported
