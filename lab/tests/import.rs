@@ -245,3 +245,25 @@ fn meshes_that_cannot_be_repaired_fail_with_what_and_where() {
     std::fs::write(&p, "solid x\n facet nonsense\n").unwrap();
     expect(&p, &opts, &["cannot read STL"]);
 }
+
+/// parry's decomposition panics on a degenerate clipping hull for this mug in
+/// this form (found by `lhgd eval`'s imports at 96³): the import catches it
+/// and retries on a finer grid instead of failing or crashing.
+#[test]
+fn a_decomposition_parry_fails_on_is_retried_on_a_finer_grid() {
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let mug = lib.mug("mug_unseen_010").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    // The eval's draw for this mug: seed 1, stream = its place among the held-out mugs.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    rng.set_stream(10);
+    let written = write(mug, FORMS[10 % FORMS.len()], dir.path(), "retried", &mut rng).unwrap();
+    let imported =
+        lhgd::cmd::without_panic_messages(|| import_mug(&written.path, &ImportOptions::new("retried")))
+            .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        imported.report.iter().any(|l| l.contains("VHACD resolution 104")),
+        "the finer grid was used: {:#?}",
+        imported.report
+    );
+}
