@@ -9,6 +9,36 @@ fn lhgd() -> Command {
     Command::new(env!("CARGO_BIN_EXE_lhgd"))
 }
 
+/// `lhgd args` run in `dir`; the test fails with its output unless it
+/// succeeds. Returns its stdout.
+fn lhgd_ok(dir: &Path, args: &[&str]) -> String {
+    let out = lhgd().args(args).current_dir(dir).output().unwrap();
+    assert!(
+        out.status.success(),
+        "lhgd {args:?}:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The smallest library `lhgd assets` makes, in `dir/assets`: one mug of
+/// each split and the five racks.
+fn tiny_assets(dir: &Path) {
+    lhgd_ok(
+        dir,
+        &[
+            "assets",
+            "--train-mugs",
+            "1",
+            "--unseen-mugs",
+            "1",
+            "--out-of-family-mugs",
+            "1",
+        ],
+    );
+}
+
 fn repo_assets() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")
 }
@@ -395,25 +425,8 @@ fn old_spellings_are_refused_with_the_new_one() {
 #[test]
 fn the_commands_chain_with_their_default_paths() {
     let tmp = tempfile::tempdir().unwrap();
-    let run = |args: &[&str]| {
-        let out = lhgd().args(args).current_dir(tmp.path()).output().unwrap();
-        assert!(
-            out.status.success(),
-            "lhgd {args:?}:\n{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    };
-    run(&[
-        "assets",
-        "--train-mugs",
-        "1",
-        "--unseen-mugs",
-        "1",
-        "--out-of-family-mugs",
-        "1",
-    ]);
+    let run = |args: &[&str]| lhgd_ok(tmp.path(), args);
+    tiny_assets(tmp.path());
     run(&[
         "dataset",
         "--demos",
@@ -481,25 +494,8 @@ fn a_users_mug_mesh_is_imported_registered_and_planned_for() {
 
     let tmp = tempfile::tempdir().unwrap();
     let run = |args: &[&str]| lhgd().args(args).current_dir(tmp.path()).output().unwrap();
-    let ok = |args: &[&str]| {
-        let out = run(args);
-        assert!(
-            out.status.success(),
-            "lhgd {args:?}:\n{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    };
-    ok(&[
-        "assets",
-        "--train-mugs",
-        "1",
-        "--unseen-mugs",
-        "1",
-        "--out-of-family-mugs",
-        "1",
-    ]);
+    let ok = |args: &[&str]| lhgd_ok(tmp.path(), args);
+    tiny_assets(tmp.path());
     let lib = AssetLibrary::load(&repo_assets()).unwrap();
     let mug = lib.mug("mug_unseen_003").unwrap();
     // Upright in its y-up file, the handle turned 2 rad away from +x, moved.

@@ -319,7 +319,7 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
         UpAxis::Y => Rot::from_rotation_x(std::f32::consts::FRAC_PI_2),
         UpAxis::Z | UpAxis::Auto => Rot::IDENTITY,
     };
-    let scaled = TriMesh {
+    let mut scaled = TriMesh {
         vertices: raw.vertices.iter().map(|&v| up_turn * (v * scale)).collect(),
         triangles: raw.triangles.clone(),
     };
@@ -327,7 +327,6 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
     // first: without its faces the outer and the inner wall are two shells,
     // each with one hole, and a fan on each would fill the cup; bridged, they
     // are one shell again.
-    let mut scaled = scaled;
     let loops = boundary_loops(&scaled);
     if loops.len() == 2
         && let Some(how) = bridge_rim(&mut scaled, &loops)
@@ -347,22 +346,16 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
         }
         if c.open_edges > 0 {
             let loops = boundary_loops(shell);
-            let how = close_holes(shell, &loops).ok_or_else(|| ImportError::Open {
+            let open = || ImportError::Open {
                 path: path.into(),
                 shell: i + 1,
                 shells: count,
                 loops: loops.len(),
                 open_edges: c.open_edges,
-            })?;
-            let after = shell.closure();
-            if !after.is_watertight() {
-                return Err(ImportError::Open {
-                    path: path.into(),
-                    shell: i + 1,
-                    shells: count,
-                    loops: loops.len(),
-                    open_edges: c.open_edges,
-                });
+            };
+            let how = close_holes(shell, &loops).ok_or_else(open)?;
+            if !shell.closure().is_watertight() {
+                return Err(open());
             }
             report.push(format!("shell {} of {count}: {how}", i + 1));
         }
@@ -477,10 +470,10 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
     // 7. Solid: per-shell VHACD, raised once if it closes the opening.
     let handle = HandleLoop::new(handle_loop.iter().map(to_vec).collect());
     let mut resolution = opts.vhacd_resolution;
-    let (parts, solid_clearance, dropped) = loop {
+    let (parts, found) = loop {
         // parry's decomposition can fail on a degenerate clipping hull; another
         // voxel grid (a slightly finer one) avoids that cut.
-        let (parts, dropped) = match decompose(&shells, resolution) {
+        let parts = match decompose(&shells, resolution) {
             Ok(d) => d,
             Err(_) => {
                 resolution += 8;
@@ -491,17 +484,10 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
                 })?
             }
         };
-        let solid = crate::scene::solid::Solid {
-            parts: parts
-                .iter()
-                .filter_map(|p| {
-                    crate::scene::solid::ConvexPart::from_points(&p.iter().map(to_vec).collect::<Vec<_>>())
-                })
-                .collect(),
-        };
-        let c = find_opening(&handle, &solid).clearance;
+        let found = find_opening(&handle, &parts.solid);
+        let c = found.clearance;
         if c >= THINNEST_HOOK_RADIUS.min(opening.clearance - 0.001) {
-            break (parts, c, dropped);
+            break (parts, found);
         }
         if resolution >= 2 * opts.vhacd_resolution {
             return Err(ImportError::DecompositionClosesOpening {
@@ -515,10 +501,10 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
     };
     report.push(format!(
         "collision model: {} convex parts (VHACD resolution {resolution}), {:.1} mm of the opening's clearance kept{}",
-        parts.len(),
-        solid_clearance * 1000.0,
-        if dropped > 0 {
-            format!("; {dropped} flat sliver parts dropped")
+        parts.points.len(),
+        found.clearance * 1000.0,
+        if parts.dropped > 0 {
+            format!("; {} flat sliver parts dropped", parts.dropped)
         } else {
             String::new()
         }
@@ -551,10 +537,12 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
         mass,
         handle_loop,
         handle_opening: None,
-        parts,
+        parts: parts.points,
     };
     let mut mug = Mug::from_meta(meta, mesh, path)?;
-    mug.meta.handle_opening = mug.handle.as_ref().map(|h| find_opening(h, &mug.solid));
+    // The mug's solid is built from the same parts and its loop from the same
+    // points, so the opening searched above is its opening.
+    mug.meta.handle_opening = Some(found);
     Ok(Imported {
         mug,
         file_to_mug: to_mug * pose(up_turn, Vec3::ZERO),
@@ -817,19 +805,22 @@ fn newell(pts: &[Vec3]) -> Vec3 {
 /// hulls bulge by up to a voxel and close small openings). The hulls are
 /// built here rather than by parry's `compute_exact_convex_hulls`, which
 /// unwraps a failed hull (a flat sliver of a part) and panics; such a part
-/// holds no volume and is dropped. Returns the parts and how many were
-/// dropped; a shell parry's decomposition itself panics on is an error (the
+/// holds no volume and is dropped. Returns the [`Parts`]; a shell parry's decomposition itself panics on is an error (the
 /// caller retries once on a finer grid). The panic is caught, not silenced:
 /// a command line that wants a quiet terminal sets its own panic hook.
-fn decompose(shells: &[TriMesh], resolution: u32) -> Result<(Vec<Vec<P3>>, usize), String> {
-    use crate::scene::solid::ConvexPart;
+fn decompose(shells: &[TriMesh], resolution: u32) -> Result<Parts, String> {
+    use crate::scene::solid::{ConvexPart, Solid};
     let params = parry3d::transformation::vhacd::VHACDParameters {
         resolution,
         concavity: 0.002,
         max_convex_hulls: 64,
         ..Default::default()
     };
-    let (mut parts, mut dropped) = (Vec::new(), 0);
+    let mut out = Parts {
+        points: Vec::new(),
+        solid: Solid { parts: Vec::new() },
+        dropped: 0,
+    };
     for (i, s) in shells.iter().enumerate() {
         let points = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             parry3d::transformation::vhacd::VHACD::decompose(&params, &s.vertices, &s.triangles, true)
@@ -838,16 +829,29 @@ fn decompose(shells: &[TriMesh], resolution: u32) -> Result<(Vec<Vec<P3>>, usize
         .map_err(|_| format!("the convex decomposition of shell {} failed inside parry", i + 1))?;
         for pts in points {
             // Stored rounded to micrometres, so the rounded points must make a hull too.
-            let hull = ConvexPart::from_points(&pts)
-                .map(|p| p.points().iter().map(|&v| to_p3(v)).collect::<Vec<P3>>())
-                .filter(|r| ConvexPart::from_points(&r.iter().map(to_vec).collect::<Vec<_>>()).is_some());
+            let hull = ConvexPart::from_points(&pts).and_then(|p| {
+                let rounded: Vec<P3> = p.points().iter().map(|&v| to_p3(v)).collect();
+                let part = ConvexPart::from_points(&rounded.iter().map(to_vec).collect::<Vec<_>>())?;
+                Some((rounded, part))
+            });
             match hull {
-                Some(h) => parts.push(h),
-                None => dropped += 1,
+                Some((rounded, part)) => {
+                    out.points.push(rounded);
+                    out.solid.parts.push(part);
+                }
+                None => out.dropped += 1,
             }
         }
     }
-    Ok((parts, dropped))
+    Ok(out)
+}
+
+/// A decomposition: each part's hull points as stored, the solid they make,
+/// and how many flat slivers were dropped.
+struct Parts {
+    points: Vec<Vec<P3>>,
+    solid: crate::scene::solid::Solid,
+    dropped: usize,
 }
 
 /// The handle opening found in the slice.

@@ -677,11 +677,10 @@ fn import_summary(records: &[ImportRecord], of: &[&Mug]) -> String {
         .iter()
         .filter(|r| of.iter().any(|m| m.meta.id == r.mug))
         .collect();
-    let mut ok: Vec<(f64, f64)> = mine
+    let ok: Vec<(f64, f64)> = mine
         .iter()
         .filter_map(|r| r.outcome.as_ref().ok().copied())
         .collect();
-    ok.sort_by(|a, b| a.0.total_cmp(&b.0));
     let med = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
