@@ -1,5 +1,6 @@
 //! Shared fixtures of the benchmarks (criterion benches in `benches/`).
 
+pub mod queries;
 pub mod uds;
 
 use std::path::PathBuf;

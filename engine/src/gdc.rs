@@ -146,16 +146,16 @@ impl MugModel {
     }
 
     /// Deepest rack surface sample inside the completed mug at `p` (rack
-    /// frame), stopping once one exceeds `stop`; chunks of samples whose
-    /// bounding sphere misses the mug's box are skipped.
+    /// frame), stopping once one exceeds `stop`; a chunk of samples whose
+    /// bounding ball cannot hold a point deeper than the deepest so far is
+    /// skipped ([`CompletedMug::may_be_deeper`]), which leaves the result bit
+    /// for bit that of testing every sample.
     fn completed_depth(mug: &CompletedMug, p: &Pose, rack: &Rack, stop: Real) -> Real {
-        let (lo, hi) = mug.local_bounds();
         let to_mug = compose(&mug.to_local(), &p.inverse());
         let mut deepest: Real = 0.0;
         for chunk in &rack.surface {
             let c = to_mug.transform_point(chunk.centre);
-            let r = Vec3::splat(chunk.radius);
-            if c.cmplt(lo - r).any() || c.cmpgt(hi + r).any() {
+            if !mug.may_be_deeper(c, chunk.radius, deepest) {
                 continue;
             }
             for s in &chunk.points {
@@ -656,6 +656,94 @@ mod tests {
         let out = correct_and_rank(&shell, &[sunk], &rack, -Vec3::Z, &GdcParams::default(), 2, None).unwrap();
         assert!(!out[0].overlap, "{:?}", out[0]);
         assert!(c_gdc(&shell, &hung, &rack, -Vec3::Z, &GdcParams::default()) > 0.0);
+    }
+
+    /// Skipping chunks by [`CompletedMug::may_be_deeper`] returns bit for bit
+    /// what testing every chunk in the mug's box returns (the loop before the
+    /// skip existed), on 10⁴ poses around the hooks — hung, shifted, tilted and
+    /// random — for a whole-surface and a one-view model, with and without the
+    /// early stop.
+    #[test]
+    fn skipping_chunks_leaves_the_completed_depth_unchanged() {
+        use rand::RngExt;
+        let (mug, rack) = fixture();
+        let reference = |m: &CompletedMug, p: &Pose, stop: Real| -> Real {
+            let (lo, hi) = m.local_bounds();
+            let to_mug = compose(&m.to_local(), &p.inverse());
+            let mut deepest: Real = 0.0;
+            for chunk in &rack.surface {
+                let c = to_mug.transform_point(chunk.centre);
+                let r = Vec3::splat(chunk.radius);
+                if c.cmplt(lo - r).any() || c.cmpgt(hi + r).any() {
+                    continue;
+                }
+                for s in &chunk.points {
+                    let d = m.depth_local(to_mug.transform_point(*s));
+                    if d > deepest {
+                        deepest = d;
+                        if deepest > stop {
+                            return deepest;
+                        }
+                    }
+                }
+            }
+            deepest
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let whole = mug.sample_cloud(1500, &mut rng);
+        let eye = crate::scene::sensor::random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
+        let view: Vec<Vec3> = mug
+            .rays
+            .view(eye, 1024, &mut rng)
+            .unwrap()
+            .into_iter()
+            .map(|(p, _)| p)
+            .collect();
+        let hung: Vec<Pose> = (0..rack.hooks.len())
+            .flat_map(|h| {
+                [HangSide::Left, HangSide::Right].map(|side| hang_pose(&mug, &rack, h, side, 0.6).unwrap())
+            })
+            .collect();
+        let (mut overlapping, mut free) = (0, 0);
+        for cloud in [&whole, &view] {
+            let m = CompletedMug::from_cloud(cloud, 0.001).unwrap();
+            for n in 0..5_000 {
+                let base = hung[n % hung.len()];
+                let t = Vec3::new(
+                    rng.random_range(-0.03..0.03),
+                    rng.random_range(-0.03..0.03),
+                    rng.random_range(-0.03..0.03),
+                );
+                let tilt = match n % 5 {
+                    0 => Rot::IDENTITY,
+                    4 => crate::geometry::random_rotation(&mut rng),
+                    _ => Rot::from_scaled_axis(
+                        Vec3::new(
+                            rng.random_range(-1.0..1.0),
+                            rng.random_range(-1.0..1.0),
+                            rng.random_range(-1.0..1.0),
+                        ) * 0.3,
+                    ),
+                };
+                let p = compose(
+                    &pose(Rot::IDENTITY, t),
+                    &pose(base.rotation * tilt, base.translation),
+                );
+                let stop = if n % 2 == 0 { 0.0005 } else { Real::INFINITY };
+                let want = reference(&m, &p, stop);
+                let got = MugModel::completed_depth(&m, &p, &rack, stop);
+                assert_eq!(got.to_bits(), want.to_bits(), "pose {n}: {got} vs {want}");
+                if want > 0.0005 {
+                    overlapping += 1;
+                } else {
+                    free += 1;
+                }
+            }
+        }
+        assert!(
+            overlapping > 1_000 && free > 1_000,
+            "overlapping {overlapping}, free {free}"
+        );
     }
 
     /// The chunked parallel search returns what the one-by-one loop of the

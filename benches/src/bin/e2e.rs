@@ -29,11 +29,10 @@ use clap::Parser;
 // The in-process floor runs here: the same allocator as the daemon.
 #[global_allocator]
 static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+use lhgd_benches::queries::{self, query};
 use lhgd_benches::uds::{UdsRequest, UdsResponse, read_frame, write_frame};
 use lhgd_client::{Client, ClientConfig, GoalQuery, Instruction};
-use lhgd_engine::geometry::{Vec3, pose_from_array};
-use lhgd_engine::pipeline::{self, Pipeline};
-use lhgd_tests::clients::mug_query;
+use lhgd_engine::pipeline::Pipeline;
 use lhgd_tests::harness::{DaemonProcess, unique_service, write_config};
 use serde_json::{Value, json};
 
@@ -71,34 +70,6 @@ struct Args {
     seed: u64,
     #[arg(long, hide = true, default_value = "mix")]
     queries: String,
-}
-
-/// The user's setting: one camera view (1 mm noise, 1 % flying pixels) of a
-/// held-out mug, no mug named, the pose given.
-fn view_query(seed: u64, points: usize, k: usize) -> GoalQuery {
-    use lhgd::dataset::samples::{CloudOptions, observe};
-    let mut q = mug_query(seed, points, k);
-    let mug = lhgd_tests::clients::assets()
-        .mug("mug_unseen_000")
-        .expect("shipped held-out mug");
-    let mug_pose = pose_from_array(q.mug_pose.expect("mug_query gives the pose")).unwrap();
-    let opts = CloudOptions {
-        points,
-        noise_std: 0.001,
-        single_view: 1.0,
-        outliers: 0.01,
-    };
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed ^ 0x5eed);
-    q.cloud = observe(mug, &mug_pose, &opts, &mut rng);
-    q.known_mug = None;
-    q
-}
-
-fn query(mix: &str, seed: u64, points: usize, k: usize) -> GoalQuery {
-    match mix {
-        "view" => view_query(seed, points, k),
-        _ => mug_query(seed, points, k),
-    }
 }
 
 fn unix_ns() -> u64 {
@@ -303,21 +274,7 @@ fn in_process(p: &Pipeline, load: &Load, points: usize, k: usize) -> Row {
             t0 = Instant::now();
         }
         let q = query(load.mix, 1000 + (i % 64) as u64, points, k);
-        let Instruction::Text(text) = q.instruction else {
-            unreachable!()
-        };
-        let eq = pipeline::GoalQuery {
-            rack: q.rack,
-            rack_pose: pose_from_array(q.rack_pose).unwrap(),
-            mug_pose: q.mug_pose.map(|m| pose_from_array(m).unwrap()),
-            known_mug: q.known_mug,
-            instruction: pipeline::Instruction::Text(text),
-            cloud: q.cloud.iter().map(|&c| Vec3::from_array(c)).collect(),
-            k: q.k,
-            seed: q.seed,
-            skip_gdc: false,
-            deadline: None,
-        };
+        let eq = queries::in_process(q);
         let t = Instant::now();
         let r = p.plan(std::slice::from_ref(&eq));
         ns.push(t.elapsed().as_nanos() as u64);

@@ -79,6 +79,10 @@ struct HandleSlab {
     nz: usize,
     /// Per cell: how deep the cell centre lies inside the footprint (m, ≤ 0 outside).
     depth: Vec<Real>,
+    /// Per block of [`BLOCK`]² cells: the deepest of its cells (row-major,
+    /// `nbx` blocks a row), so a region can be ruled out without its cells.
+    block_max: Vec<Real>,
+    nbx: usize,
     half_width: Real,
 }
 
@@ -94,7 +98,35 @@ impl HandleSlab {
         }
         self.depth[k as usize * self.nx + i as usize].min(slab)
     }
+
+    /// The deepest footprint cell a point with `x ∈ [x_lo, x_hi]`,
+    /// `z ∈ [z_lo, z_hi]` can fall in (−1 when the region misses the grid).
+    fn max_depth_in(&self, x: (Real, Real), z: (Real, Real)) -> Real {
+        let cell = |v: Real, o: Real, n: usize| ((v - o) / CELL).floor().clamp(-1.0, n as Real) as isize;
+        let (i0, i1) = (cell(x.0, self.x0, self.nx), cell(x.1, self.x0, self.nx));
+        let (k0, k1) = (cell(z.0, self.z0, self.nz), cell(z.1, self.z0, self.nz));
+        let (nx, nz) = (self.nx as isize, self.nz as isize);
+        if i1 < 0 || k1 < 0 || i0 >= nx || k0 >= nz {
+            return -1.0;
+        }
+        let block = |i: isize| i.clamp(0, isize::MAX) as usize / BLOCK;
+        let (b_i0, b_i1) = (block(i0), block(i1.min(nx - 1)));
+        let (b_k0, b_k1) = (block(k0), block(k1.min(nz - 1)));
+        let mut deepest: Real = -1.0;
+        for bk in b_k0..=b_k1 {
+            for bi in b_i0..=b_i1 {
+                deepest = deepest.max(self.block_max[bk * self.nbx + bi]);
+            }
+        }
+        deepest
+    }
 }
+
+/// Footprint cells per side of a [`HandleSlab::block_max`] block.
+const BLOCK: usize = 8;
+/// Slack of the region bounds (m): far above the rounding of a rigid map of
+/// points a metre from the origin, far below any depth that matters.
+const BOUND_SLACK: Real = 1e-5;
 
 /// An unknown mug completed from its observed cloud (mug frame).
 #[derive(Debug, Clone)]
@@ -483,12 +515,22 @@ impl CompletedMug {
             }
         }
         let depth: Vec<Real> = top.chunks(votes).map(|c| c[votes - 1]).collect();
+        let (nbx, nbz) = (nx.div_ceil(BLOCK), nz.div_ceil(BLOCK));
+        let mut block_max = vec![-1.0; nbx * nbz];
+        for k in 0..nz {
+            for i in 0..nx {
+                let b = &mut block_max[(k / BLOCK) * nbx + i / BLOCK];
+                *b = Real::max(*b, depth[k * nx + i]);
+            }
+        }
         Some(HandleSlab {
             x0,
             z0,
             nx,
             nz,
             depth,
+            block_max,
+            nbx,
             half_width: rho + margin,
         })
     }
@@ -524,6 +566,33 @@ impl CompletedMug {
     pub fn depth_local(&self, p: Vec3) -> Real {
         let (body, handle) = self.depth_by_part_local(p);
         body.max(handle)
+    }
+
+    /// Whether a point within `r` of `c` (both in the model's frame) can lie
+    /// deeper than `above` (≥ 0) inside the model. `false` only when none can:
+    /// the bounds are conservative (triangle inequality, the widest slice and
+    /// deepest footprint block the ball reaches, [`BOUND_SLACK`] for rounding),
+    /// so skipping such a ball never changes a depth maximum above `above`.
+    pub fn may_be_deeper(&self, c: Vec3, r: Real, above: Real) -> bool {
+        let r = r + BOUND_SLACK;
+        if c.cmplt(self.lo - Vec3::splat(r)).any() || c.cmpgt(self.hi + Vec3::splat(r)).any() {
+            return false;
+        }
+        let floor = above - BOUND_SLACK;
+        let (z_lo, z_hi) = (c.z - r, c.z + r);
+        if z_hi + self.margin >= 0.0 && z_lo <= self.height {
+            let bin = |z: Real| ((z.max(0.0) / BIN) as usize).min(self.radius.len() - 1);
+            let widest = self.radius[bin(z_lo)..=bin(z_hi)]
+                .iter()
+                .fold(Real::NEG_INFINITY, |a, &b| a.max(b));
+            if widest - (c.x.hypot(c.y) - r) > floor {
+                return true;
+            }
+        }
+        self.handle.as_ref().is_some_and(|h| {
+            h.half_width - (c.y.abs() - r) > floor
+                && h.max_depth_in((c.x - r, c.x + r), (c.z - r, c.z + r)) > floor
+        })
     }
 
     /// [`Self::depth_local`] in the body and in the handle, apart.

@@ -1,0 +1,95 @@
+//! Where a request's time goes, in process: the pipeline's own stage timings
+//! (validation, encoding, diffusion, GDC) over the e2e benchmark's query
+//! mixes, and how many GDC iterations the candidates needed.
+//!
+//! `cargo run --release -p lhgd-benches --bin stages -- [--requests 100] [--k 32]`
+//!
+//! Prints a markdown table: median and p90 of each stage (ms) per mix, and
+//! the share of candidates that were free as predicted, freed within 16
+//! iterations, freed later, or never freed (the GDC tail).
+
+use clap::Parser;
+use lhgd_benches::queries::{in_process, query};
+use lhgd_engine::pipeline::{Pipeline, PipelineConfig, Timings};
+use std::path::PathBuf;
+
+#[global_allocator]
+static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
+
+#[derive(Parser)]
+struct Args {
+    /// Recorded requests per mix (after 3 unrecorded ones).
+    #[arg(long, default_value_t = 100)]
+    requests: usize,
+    #[arg(long, default_value_t = 32)]
+    k: usize,
+    #[arg(long, default_value_t = 1024)]
+    points: usize,
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn main() {
+    let a = Args::parse();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets");
+    let p = Pipeline::load(
+        PipelineConfig::defaults(root.clone(), root.join("weights/lhgd")),
+        &burn::prelude::Device::flex(),
+    )
+    .expect("shipped weights load");
+    println!(
+        "| mix | n | validate ms | encode ms | diffusion ms | GDC ms | total ms | free | ≤ 16 it | > 16 it | stuck |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (mix, name) in [
+        ("mix", "harness mix (whole cloud, mug named 3 in 4)"),
+        ("view", "one view, unknown mug"),
+    ] {
+        let mut t: Vec<Timings> = Vec::new();
+        let mut its = [0usize; 4];
+        for i in 0..a.requests + 3 {
+            let q = in_process(query(mix, 1000 + (i % 64) as u64, a.points, a.k));
+            let r = p.plan(std::slice::from_ref(&q)).pop().expect("one answer");
+            let ans = r.unwrap_or_else(|e| panic!("request {i} of `{mix}` failed: {e}"));
+            if i < 3 {
+                continue;
+            }
+            t.push(ans.timings);
+            for c in &ans.candidates {
+                let bucket = match (c.overlap, c.iterations) {
+                    (true, _) => 3,
+                    (false, 0) => 0,
+                    (false, 1..=16) => 1,
+                    _ => 2,
+                };
+                its[bucket] += 1;
+            }
+        }
+        let stage = |f: fn(&Timings) -> u64| {
+            let mut v: Vec<f64> = t.iter().map(|x| f(x) as f64 / 1e3).collect();
+            format!("{:.1} / {:.1}", quantile(&mut v, 0.5), quantile(&mut v, 0.9))
+        };
+        let total: usize = its.iter().sum();
+        let pct = |n: usize| format!("{:.1} %", 100.0 * n as f64 / total.max(1) as f64);
+        println!(
+            "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            t.len(),
+            stage(|x| x.validate_us),
+            stage(|x| x.encode_us),
+            stage(|x| x.diffusion_us),
+            stage(|x| x.gdc_us),
+            stage(|x| x.total_us),
+            pct(its[0]),
+            pct(its[1]),
+            pct(its[2]),
+            pct(its[3]),
+        );
+    }
+    println!(
+        "\nStage cells: median / p90 over the requests. K = {}, {} points, T = 50.",
+        a.k, a.points
+    );
+}
