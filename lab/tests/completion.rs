@@ -155,12 +155,15 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
         new.deep.1 >= 50 && new.free.1 >= 50,
         "too few poses of a kind: {new:?}"
     );
-    // Issue #14 asks for 99 % / 95 %; this model reaches about 86 % / 81 %
-    // (the misses are views that do not show the handle at all). The bounds
-    // below hold what it reaches, so a regression fails.
-    assert!(rate(new.deep) >= 0.82, "{table}");
+    // Issue #14 asks for 99 % / 95 %; this model reaches 80 % / 90 % here
+    // (most misses are views that do not show the handle at all). Measured
+    // once on 1 384 poses (two views per mug and rack, 8 poses each), the
+    // round, smoothed tube flags 84.4 % against 85.3 % for the square slab
+    // about unsmoothed centres, and keeps 91.6 % free against 83.4 %.
+    // The bounds below hold what it reaches, so a regression fails.
+    assert!(rate(new.deep) >= 0.78, "{table}");
     assert!(rate(new.deep) >= rate(old.deep) + 0.1, "{table}");
-    assert!(rate(new.free) >= 0.75, "{table}");
+    assert!(rate(new.free) >= 0.86, "{table}");
 }
 
 /// The frame a user gives is never exact: perturbed by 5°/5 mm, or estimated

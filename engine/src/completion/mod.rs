@@ -14,13 +14,16 @@
 //!   the body is solid up to its rim, which is conservative — a hook never needs
 //!   to enter the cup to hang it.
 //! - **The handle is a tube whose loop lies in the mug's plane y = 0**, so it is
-//!   mirror-symmetric: the model is a slab |y| ≤ ρ over the loop's footprint in
-//!   the xz-plane. A visible tube point at height |y| above that plane lies
+//!   mirror-symmetric: the model is a round tube of radius ρ about a centreline
+//!   in that plane. A visible tube point at height |y| above the plane lies
 //!   s = √(ρ² − y²) from the tube's centreline in xz (0 on the side faces, ρ on
 //!   the front face); the centreline is placed s from the point, on the side
-//!   where the other points of the tube lie (inward, toward the opening, when
-//!   they give no side: a front view sees the loop's outer face), and the
-//!   footprint is the union of disks of radius ρ around those centreline points.
+//!   that faces the camera or where the other points of the tube lie (inward,
+//!   toward the opening, when they give no side: a front view sees the loop's
+//!   outer face), then smoothed across the loop by its neighbours' median; the
+//!   footprint is the union of disks of radius ρ around those centreline
+//!   points, and a point at height y lies in the tube when its projection is
+//!   within √(ρ² − y²) of one.
 //!
 //! The frame it is given is never exact (estimated from the same cloud, or
 //! measured by the user's perception), so the body's axis is first refitted
@@ -70,7 +73,10 @@ const WALL_ABOVE: Real = 0.006;
 /// Thinnest and thickest tube half-width accepted from the points (m).
 const RHO_RANGE: (Real, Real) = (0.002, 0.012);
 
-/// The handle's slab: |y| ≤ `half_width` over a footprint in the xz-plane.
+/// The handle's tube: a footprint in the xz-plane (the union of disks of
+/// radius `half_width` around the centreline points) swept round — a point
+/// at height y lies in it when its projection lies within √(r² − y²) of a
+/// centreline point, inside the slab |y| ≤ `half_width`.
 #[derive(Debug, Clone)]
 struct HandleSlab {
     x0: Real,
@@ -96,7 +102,16 @@ impl HandleSlab {
         if i < 0.0 || k < 0.0 || i as usize >= self.nx || k as usize >= self.nz {
             return -1.0;
         }
-        self.depth[k as usize * self.nx + i as usize].min(slab)
+        let footprint = self.depth[k as usize * self.nx + i as usize];
+        if footprint <= 0.0 {
+            return footprint.min(slab);
+        }
+        // The tube is round: a point at height y above the loop's plane whose
+        // xz-projection lies r − f from the centreline (f = its footprint
+        // depth) lies √((r − f)² + y²) from it. Never deeper than the slab
+        // |y| ≤ r nor than f, so the bounds of `max_depth_in` still hold.
+        let r = self.half_width;
+        r - (r - footprint).hypot(p.y)
     }
 
     /// The deepest footprint cell a point with `x ∈ [x_lo, x_hi]`,
@@ -120,6 +135,41 @@ impl HandleSlab {
         }
         deepest
     }
+}
+
+/// Each centreline point moved across the loop (along the normal of its
+/// point's neighbourhood, the points within `reach` in the xz-plane) by the
+/// median of its neighbours' centres' offsets: the centreline is one smooth
+/// curve, but each point's own estimate scatters by a few millimetres (1 mm
+/// depth noise on a 3–6 mm tube), and the footprint, a union of disks, would
+/// reach as far into the opening as the worst of them. The median also
+/// outvotes a point placed on the wrong side of the tube.
+fn smooth_along_the_loop(proj: &[(Real, Real)], centres: &[(Real, Real)], reach: Real) -> Vec<(Real, Real)> {
+    let mut near: Vec<usize> = Vec::new();
+    let mut offsets: Vec<Real> = Vec::new();
+    proj.iter()
+        .zip(centres)
+        .map(|(&(x, z), &(cx, cz))| {
+            near.clear();
+            near.extend((0..proj.len()).filter(|&j| (proj[j].0 - x).hypot(proj[j].1 - z) <= reach));
+            if near.len() < 3 {
+                return (cx, cz);
+            }
+            let (sxx, sxz, szz) = near.iter().fold((0.0, 0.0, 0.0), |a, &j| {
+                let d = (proj[j].0 - x, proj[j].1 - z);
+                (a.0 + d.0 * d.0, a.1 + d.0 * d.1, a.2 + d.1 * d.1)
+            });
+            let angle = 0.5 * (2.0 * sxz).atan2(sxx - szz);
+            let normal = (-angle.sin(), angle.cos());
+            offsets.clear();
+            offsets.extend(
+                near.iter()
+                    .map(|&j| (centres[j].0 - cx) * normal.0 + (centres[j].1 - cz) * normal.1),
+            );
+            let m = quantile(&mut offsets, 0.5).unwrap_or(0.0);
+            (cx + m * normal.0, cz + m * normal.1)
+        })
+        .collect()
 }
 
 /// Footprint cells per side of a [`HandleSlab::block_max`] block.
@@ -436,11 +486,13 @@ impl CompletedMug {
             .iter()
             .zip(&proj)
             .map(|(p, &(x, z))| {
-                // |y| is noisy and ρ is estimated from the same noisy |y|: shrink
-                // ρ by the noise allowance here, or a side-face point that noise
-                // moved 1 mm toward the plane would be shifted √(2ρ) mm.
-                let rs = (rho - NOISE_ALLOWANCE).max(0.0);
-                let s = (rs * rs - p.y * p.y).max(0.0).sqrt();
+                // |y| is noisy: a side-face point that noise moved 1 mm toward
+                // the plane would be shifted √(2ρ) mm, so |y| is taken the noise
+                // allowance larger. (Shrinking ρ instead, as before, pulled
+                // every front-face point's centre 1.5 mm outward, and the
+                // footprint short of the loop's inner face by as much.)
+                let y = p.y.abs() + NOISE_ALLOWANCE;
+                let s = (rho * rho - y * y).max(0.0).sqrt();
                 if s < 1e-4 {
                     return (x, z);
                 }
@@ -478,6 +530,7 @@ impl CompletedMug {
                 toward(if spread < -0.5 * s { -1.0 } else { 1.0 })
             })
             .collect();
+        let centres = smooth_along_the_loop(&proj, &centres, reach);
         let r = rho + margin;
         let (mut x0, mut z0, mut x1, mut z1) = (
             Real::INFINITY,
@@ -687,6 +740,68 @@ mod tests {
         assert!(kept * 100 >= cloud.len() * 95, "{kept} of {} kept", cloud.len());
         let m = CompletedMug::from_cloud(&cloud, 0.0).unwrap();
         assert!(m.has_handle());
+    }
+
+    /// A tube of radius `r` about the z-axis segment through the origin
+    /// (footprint: the strip |x| ≤ r of 1 mm cells).
+    fn straight_tube(r: Real) -> HandleSlab {
+        let (nx, nz): (usize, usize) = (40, 40);
+        let (x0, z0) = (-0.02, -0.02);
+        let depth: Vec<Real> = (0..nz)
+            .flat_map(|_| (0..nx).map(move |i| r - (x0 + (i as Real + 0.5) * CELL).abs()))
+            .collect();
+        let (nbx, nbz) = (nx.div_ceil(BLOCK), nz.div_ceil(BLOCK));
+        HandleSlab {
+            x0,
+            z0,
+            nx,
+            nz,
+            depth,
+            block_max: vec![r; nbx * nbz],
+            nbx,
+            half_width: r,
+        }
+    }
+
+    #[test]
+    fn the_handle_tube_is_round_not_square() {
+        let r = 0.004;
+        let tube = straight_tube(r);
+        // On the axis and on its faces the slab and the tube agree.
+        let on_axis = tube.depth_at(Vec3::new(0.0005, 0.0, 0.0));
+        assert!((on_axis - (r - 0.0005)).abs() < 1e-6, "{on_axis}");
+        assert!(tube.depth_at(Vec3::new(0.0005, r + 1e-4, 0.0)) < 0.0);
+        // 2.5 mm across and 2.5 mm up: inside by r − 2.5 mm · √2.
+        let d = tube.depth_at(Vec3::new(0.0025, 0.0025, 0.0));
+        assert!((d - (r - 0.0025 * std::f32::consts::SQRT_2)).abs() < 1e-6, "{d}");
+        // The square slab's corner, 3.5 mm across and 3 mm up, is outside the round tube.
+        assert!(tube.depth_at(Vec3::new(0.0035, 0.003, 0.0)) < 0.0);
+        // Never deeper than the slab or the footprint (what the chunk bounds assume).
+        for (x, y) in [
+            (0.0005, 0.001),
+            (0.0015, 0.0035),
+            (0.0035, 0.0002),
+            (0.0025, 0.0025),
+        ] {
+            let p = Vec3::new(x, y, 0.0);
+            let centre = tube.x0 + (((x - tube.x0) / CELL).floor() + 0.5) * CELL;
+            let f = r - centre.abs();
+            assert!(tube.depth_at(p) <= f.min(r - y) + 1e-7, "{p}");
+        }
+    }
+
+    #[test]
+    fn a_centreline_point_off_the_loop_is_pulled_back_by_its_neighbours() {
+        // Points of a straight stretch of tube along x, their centres 4 mm
+        // above (z); one centre was placed 8 mm off (the far side of the tube).
+        let proj: Vec<(Real, Real)> = (0..30).map(|i| (i as Real * 0.001, 0.0)).collect();
+        let mut centres: Vec<(Real, Real)> = proj.iter().map(|&(x, _)| (x, 0.004)).collect();
+        centres[15].1 = -0.004;
+        let smoothed = smooth_along_the_loop(&proj, &centres, 0.010);
+        for (i, (c, s)) in centres.iter().zip(&smoothed).enumerate() {
+            assert!((s.0 - c.0).abs() < 1e-6, "point {i} moved along the loop: {s:?}");
+            assert!((s.1 - 0.004).abs() < 1e-6, "point {i}'s centre at {s:?}");
+        }
     }
 
     #[test]
