@@ -188,7 +188,8 @@ impl Solid {
     /// or `None` when no pair of parts touches.
     pub fn penetration(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose) -> Option<Penetration> {
         let mut best: Option<Penetration> = None;
-        self.for_each_near_pair(pose_a, other, pose_b, |i, j, depth| {
+        self.for_each_near_pair(pose_a, other, pose_b, |i, j, pa, pb| {
+            let depth = sat_depth(pa, pose_a, pb, pose_b);
             if depth > 0.0 && best.is_none_or(|b| depth > b.depth) {
                 best = Some(Penetration { depth, parts: (i, j) });
             }
@@ -198,24 +199,26 @@ impl Solid {
     }
 
     /// Do the solids interpenetrate deeper than `tol` metres? Stops at the first
-    /// pair that does, so a clear overlap costs far less than [`Solid::penetration`].
+    /// pair that does, and tests each pair only until an axis rules it out
+    /// ([`sat_depth_exceeds`]), so a clear overlap or a clear miss costs far
+    /// less than [`Solid::penetration`].
     pub fn overlaps(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose, tol: Real) -> bool {
         let mut hit = false;
-        self.for_each_near_pair(pose_a, other, pose_b, |_, _, depth| {
-            hit = depth > tol;
+        self.for_each_near_pair(pose_a, other, pose_b, |_, _, pa, pb| {
+            hit = sat_depth_exceeds(pa, pose_a, pb, pose_b, tol);
             hit
         });
         hit
     }
 
-    /// Run `visit(i, j, sat_depth)` for every part pair whose world AABBs touch,
-    /// until it returns true.
+    /// Run `visit(i, j, part_i, part_j)` for every part pair whose world AABBs
+    /// touch, until it returns true.
     fn for_each_near_pair(
         &self,
         pose_a: &Pose,
         other: &Solid,
         pose_b: &Pose,
-        mut visit: impl FnMut(usize, usize, Real) -> bool,
+        mut visit: impl FnMut(usize, usize, &ConvexPart, &ConvexPart) -> bool,
     ) {
         let boxes_b: Vec<(Vec3, Vec3)> = other.parts.iter().map(|p| p.world_box(pose_b)).collect();
         for (i, pa) in self.parts.iter().enumerate() {
@@ -225,7 +228,7 @@ impl Solid {
                 if ((ca - cb).abs() - (ha + hb)).max_element() > 0.0 {
                     continue; // AABBs apart: the parts cannot touch.
                 }
-                if visit(i, j, sat_depth(pa, pose_a, pb, pose_b)) {
+                if visit(i, j, pa, pb) {
                     return;
                 }
             }
@@ -242,6 +245,20 @@ impl Solid {
 /// the smallest overlap of their projections over all candidate axes (face
 /// normals of both, cross products of edge directions). ≤ 0 means separated.
 pub fn sat_depth(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose) -> Real {
+    sat_walk(a, pose_a, b, pose_b, Real::NEG_INFINITY)
+}
+
+/// Whether `sat_depth(a, pose_a, b, pose_b) > tol`, stopping at the first axis
+/// whose overlap leaves the running minimum at or below `tol`: the depth is a
+/// minimum over axes, so it cannot rise above `tol` again, and the answer is
+/// that of the full test, bit for bit (tested on random part pairs).
+pub fn sat_depth_exceeds(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose, tol: Real) -> bool {
+    sat_walk(a, pose_a, b, pose_b, tol) > tol
+}
+
+/// [`sat_depth`]'s axis loop, also stopping once the running minimum is at or
+/// below `stop` (`−∞`: never early, the plain depth).
+fn sat_walk(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose, stop: Real) -> Real {
     // Work in A's frame.
     let b_in_a = pose_a.inverse() * *pose_b;
     let pts_a = a.points();
@@ -259,7 +276,7 @@ pub fn sat_depth(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose) -
         let (b0, b1) = extent(&pts_b, n);
         let overlap = (a1 - b0).min(b1 - a0);
         depth = depth.min(overlap);
-        overlap <= 0.0
+        overlap <= 0.0 || depth <= stop
     };
     // Face normals first: most separated pairs fail here cheaply.
     for &(n, _) in &a.planes {
@@ -460,6 +477,39 @@ mod tests {
         Solid {
             parts: vec![ConvexPart::from_points(&pts).unwrap()],
         }
+    }
+
+    #[test]
+    fn the_early_exit_overlap_test_answers_as_the_full_depth_does() {
+        use crate::scene::library::generate_mug;
+        use rand::{RngExt, SeedableRng};
+        let mug = generate_mug(2024, crate::scene::mug::MugSplit::Train, 0).unwrap();
+        let rack = crate::scene::Rack::generate(&crate::scene::rack::standard_racks()[0]).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut pairs, mut hits) = (0, 0);
+        for _ in 0..500 {
+            // Mug poses around the first hook: deep in it, grazing it, clear of it.
+            let (at, _) = rack.hooks[0].point_at(rng.random_range(0.2..1.0));
+            let p = pose(
+                crate::geometry::random_rotation(&mut rng),
+                at + crate::geometry::random_unit_vector(&mut rng) * rng.random_range(0.0..0.08),
+            );
+            for pa in &mug.solid.parts {
+                for pb in &rack.solid.parts {
+                    let depth = sat_depth(pa, &p, pb, &Pose::IDENTITY);
+                    for tol in [-0.001, 0.0, 0.0005, 0.002] {
+                        assert_eq!(
+                            sat_depth_exceeds(pa, &p, pb, &Pose::IDENTITY, tol),
+                            depth > tol,
+                            "tol {tol}, depth {depth}"
+                        );
+                    }
+                    pairs += 1;
+                    hits += usize::from(depth > 0.0005);
+                }
+            }
+        }
+        assert!(hits > 100 && hits < pairs, "{hits} of {pairs} pairs overlap");
     }
 
     #[test]
