@@ -137,33 +137,56 @@ impl HandleSlab {
     }
 }
 
-/// Each centreline point moved across the loop (along the normal of its
-/// point's neighbourhood, the points within `reach` in the xz-plane) by the
-/// median of its neighbours' centres' offsets: the centreline is one smooth
-/// curve, but each point's own estimate scatters by a few millimetres (1 mm
-/// depth noise on a 3–6 mm tube), and the footprint, a union of disks, would
-/// reach as far into the opening as the worst of them. The median also
-/// outvotes a point placed on the wrong side of the tube.
-fn smooth_along_the_loop(proj: &[(Real, Real)], centres: &[(Real, Real)], reach: Real) -> Vec<(Real, Real)> {
-    let mut near: Vec<usize> = Vec::new();
-    let mut offsets: Vec<Real> = Vec::new();
+/// A handle point's neighbourhood in the loop's plane: the points within
+/// `reach` of it in xz (itself included, in index order), and the unit normal
+/// across their principal direction.
+struct Neighbourhood {
+    near: Vec<usize>,
+    normal: (Real, Real),
+}
+
+/// Every point's [`Neighbourhood`], computed once: the centreline placement
+/// and its smoothing both read them.
+fn neighbourhoods(proj: &[(Real, Real)], reach: Real) -> Vec<Neighbourhood> {
     proj.iter()
-        .zip(centres)
-        .map(|(&(x, z), &(cx, cz))| {
-            near.clear();
-            near.extend((0..proj.len()).filter(|&j| (proj[j].0 - x).hypot(proj[j].1 - z) <= reach));
-            if near.len() < 3 {
-                return (cx, cz);
-            }
+        .map(|&(x, z)| {
+            let near: Vec<usize> = (0..proj.len())
+                .filter(|&j| (proj[j].0 - x).hypot(proj[j].1 - z) <= reach)
+                .collect();
             let (sxx, sxz, szz) = near.iter().fold((0.0, 0.0, 0.0), |a, &j| {
                 let d = (proj[j].0 - x, proj[j].1 - z);
                 (a.0 + d.0 * d.0, a.1 + d.0 * d.1, a.2 + d.1 * d.1)
             });
             let angle = 0.5 * (2.0 * sxz).atan2(sxx - szz);
-            let normal = (-angle.sin(), angle.cos());
+            Neighbourhood {
+                near,
+                normal: (-angle.sin(), angle.cos()),
+            }
+        })
+        .collect()
+}
+
+/// Each centreline point moved across the loop (along its point's
+/// neighbourhood normal) by the median of its neighbours' centres' offsets:
+/// the centreline is one smooth curve, but each point's own estimate scatters
+/// by a few millimetres (1 mm depth noise on a 3–6 mm tube), and the
+/// footprint, a union of disks, would reach as far into the opening as the
+/// worst of them. The median also outvotes a point placed on the wrong side
+/// of the tube.
+fn smooth_along_the_loop(hoods: &[Neighbourhood], centres: &[(Real, Real)]) -> Vec<(Real, Real)> {
+    let mut offsets: Vec<Real> = Vec::new();
+    hoods
+        .iter()
+        .zip(centres)
+        .map(|(hood, &(cx, cz))| {
+            if hood.near.len() < 3 {
+                return (cx, cz);
+            }
+            let normal = hood.normal;
             offsets.clear();
             offsets.extend(
-                near.iter()
+                hood.near
+                    .iter()
                     .map(|&j| (centres[j].0 - cx) * normal.0 + (centres[j].1 - cz) * normal.1),
             );
             let m = quantile(&mut offsets, 0.5).unwrap_or(0.0);
@@ -482,10 +505,12 @@ impl CompletedMug {
         // or a normal across the line of sight), on the side where the
         // neighbours lie, and else toward the loop's centre (the opening).
         let reach = 2.0 * rho + 0.002;
+        let hoods = neighbourhoods(&proj, reach);
         let centres: Vec<(Real, Real)> = points
             .iter()
             .zip(&proj)
-            .map(|(p, &(x, z))| {
+            .zip(&hoods)
+            .map(|((p, &(x, z)), hood)| {
                 // |y| is noisy: a side-face point that noise moved 1 mm toward
                 // the plane would be shifted √(2ρ) mm, so |y| is taken the noise
                 // allowance larger. (Shrinking ρ instead, as before, pulled
@@ -496,17 +521,8 @@ impl CompletedMug {
                 if s < 1e-4 {
                     return (x, z);
                 }
-                let near: Vec<(Real, Real)> = proj
-                    .iter()
-                    .filter(|q| (q.0 - x).hypot(q.1 - z) <= reach)
-                    .map(|q| (q.0 - x, q.1 - z))
-                    .collect();
-                // In-plane normal: across the neighbours' principal direction.
-                let (sxx, sxz, szz) = near.iter().fold((0.0, 0.0, 0.0), |a, d| {
-                    (a.0 + d.0 * d.0, a.1 + d.0 * d.1, a.2 + d.1 * d.1)
-                });
-                let angle = 0.5 * (2.0 * sxz).atan2(sxx - szz);
-                let mut normal = (-angle.sin(), angle.cos());
+                let near = &hood.near;
+                let mut normal = hood.normal;
                 if near.len() < 3 {
                     let (dx, dz) = (centroid.0 - x, centroid.1 - z);
                     let len = dx.hypot(dz).max(1e-9);
@@ -525,12 +541,15 @@ impl CompletedMug {
                         return toward(if inward > outward { 1.0 } else { -1.0 });
                     }
                 }
-                let spread: Real = near.iter().map(|d| d.0 * normal.0 + d.1 * normal.1).sum::<Real>()
+                let spread: Real = near
+                    .iter()
+                    .map(|&j| (proj[j].0 - x) * normal.0 + (proj[j].1 - z) * normal.1)
+                    .sum::<Real>()
                     / near.len().max(1) as Real;
                 toward(if spread < -0.5 * s { -1.0 } else { 1.0 })
             })
             .collect();
-        let centres = smooth_along_the_loop(&proj, &centres, reach);
+        let centres = smooth_along_the_loop(&hoods, &centres);
         let r = rho + margin;
         let (mut x0, mut z0, mut x1, mut z1) = (
             Real::INFINITY,
@@ -797,7 +816,7 @@ mod tests {
         let proj: Vec<(Real, Real)> = (0..30).map(|i| (i as Real * 0.001, 0.0)).collect();
         let mut centres: Vec<(Real, Real)> = proj.iter().map(|&(x, _)| (x, 0.004)).collect();
         centres[15].1 = -0.004;
-        let smoothed = smooth_along_the_loop(&proj, &centres, 0.010);
+        let smoothed = smooth_along_the_loop(&neighbourhoods(&proj, 0.010), &centres);
         for (i, (c, s)) in centres.iter().zip(&smoothed).enumerate() {
             assert!((s.0 - c.0).abs() < 1e-6, "point {i} moved along the loop: {s:?}");
             assert!((s.1 - 0.004).abs() < 1e-6, "point {i}'s centre at {s:?}");
