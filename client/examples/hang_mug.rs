@@ -9,6 +9,10 @@
 //! prints the ranked goal poses with the daemon's per-stage timings.
 //!
 //! Options: --service S --rack R --mug ID --instruction "…" --cycles N --points N --k K --hz F
+//!
+//! Over Zenoh, to a daemon on another host through its `lhgd-gateway`
+//! (README "Serving other hosts"), the same loop unchanged:
+//! `cargo run --release -p lhgd-client --features zenoh --example hang_mug -- --zenoh tcp/10.0.0.5:7447 --key lhgd/planner-1/goal_pose`
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -24,6 +28,9 @@ struct Args {
     points: usize,
     k: usize,
     hz: f64,
+    /// A gateway's Zenoh locator; unset = iceoryx2 on this host.
+    zenoh: Option<String>,
+    key: String,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -36,6 +43,8 @@ fn parse_args() -> Result<Args, String> {
         points: 1024,
         k: 8,
         hz: 5.0,
+        zenoh: None,
+        key: "lhgd/goal_pose".into(),
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -49,9 +58,11 @@ fn parse_args() -> Result<Args, String> {
             "--points" => a.points = value()?.parse().map_err(|e| format!("--points: {e}"))?,
             "--k" => a.k = value()?.parse().map_err(|e| format!("--k: {e}"))?,
             "--hz" => a.hz = value()?.parse().map_err(|e| format!("--hz: {e}"))?,
+            "--zenoh" => a.zenoh = Some(value()?),
+            "--key" => a.key = value()?,
             "-h" | "--help" => {
                 return Err(
-                    "options: --service --rack --mug --instruction --cycles --points --k --hz".into(),
+                    "options: --service --rack --mug --instruction --cycles --points --k --hz --zenoh LOCATOR --key KEY".into(),
                 );
             }
             other => return Err(format!("unknown option {other}")),
@@ -151,6 +162,23 @@ impl Pose2 {
     }
 }
 
+/// iceoryx2 unless `--zenoh` names a gateway.
+fn transport(args: &Args) -> Result<lhgd_client::Transport, String> {
+    match &args.zenoh {
+        None => Ok(lhgd_client::Transport::Local),
+        #[cfg(feature = "zenoh")]
+        Some(locator) => Ok(lhgd_client::Transport::Zenoh(lhgd_client::ZenohEndpoint::new(
+            &args.key, locator,
+        ))),
+        #[cfg(not(feature = "zenoh"))]
+        Some(_) => Err(format!(
+            "--zenoh {} needs the client built with `--features zenoh` (key {})",
+            args.zenoh.as_deref().unwrap_or(""),
+            args.key
+        )),
+    }
+}
+
 fn main() {
     let args = match parse_args() {
         Ok(a) => a,
@@ -167,6 +195,10 @@ fn main() {
         service: args.service.clone(),
         timeout: Duration::from_secs(5),
         max_points: args.points,
+        transport: transport(&args).unwrap_or_else(|e| {
+            eprintln!("hang_mug: {e}");
+            std::process::exit(2)
+        }),
     };
     let client = match Client::connect(&config) {
         Ok(c) => c,
@@ -191,7 +223,8 @@ fn main() {
             seed: cycle as u64,
             ..GoalQuery::new(&args.rack, &args.instruction, vec![])
         };
-        // Zero-copy: the cloud is written into the daemon's shared memory.
+        // Zero-copy locally: the cloud is written into the daemon's shared memory
+        // (over Zenoh the loan is a heap buffer sent as the query's payload).
         let answer = client.loan(args.points).and_then(|mut loan| {
             sample_surface(&tris, args.points, cycle as u64 + 1, loan.points_mut(), &mug);
             client.send_loan(loan, &query)

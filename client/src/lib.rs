@@ -12,13 +12,21 @@
 //! ```
 //!
 //! `query` holds the plain types and the checks run before sending (the
-//! same wire checks the daemon runs); `transport` the iceoryx2 connection.
-//! The client never links burn or parry: only `lhgd-shared` and iceoryx2.
+//! same wire checks the daemon runs); `transport` the connection and its
+//! errors, over `local` (iceoryx2 shared memory, this host) or, with the
+//! `zenoh` feature, `remote` (Zenoh to an `lhgd-gateway` on another host).
+//! The client never links burn or parry: only `lhgd-shared`, iceoryx2 and
+//! (optionally) Zenoh.
 
+mod local;
 mod query;
+#[cfg(feature = "zenoh")]
+mod remote;
 mod transport;
 
 pub use lhgd_shared::wire::{Point, WireTimings};
 pub use lhgd_shared::{PoseWire, Status, limits};
 pub use query::{Candidate, GoalAnswer, GoalQuery, Instruction, RequestError};
-pub use transport::{Client, ClientConfig, ClientError, InFlight, Loan};
+#[cfg(feature = "zenoh")]
+pub use transport::ZenohEndpoint;
+pub use transport::{Client, ClientConfig, ClientError, InFlight, Loan, Transport};

@@ -1,45 +1,72 @@
-//! The iceoryx2 side of the client: connect, send, block with a timeout.
-//!
-//! A request is loaned from shared memory, the cloud is written into it in
-//! place, the daemon is woken through its event service, and the client
-//! sleeps on its own listener until the daemon wakes it (no busy polling).
+//! The connection to a daemon, over either transport: iceoryx2 shared
+//! memory to a daemon on this host ([`crate::local`], the default), or Zenoh
+//! to a daemon on another host through its `lhgd-gateway` (the `zenoh`
+//! feature). [`Client::plan`] and its errors are the same over both.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use iceoryx2::pending_response::PendingResponse;
-use iceoryx2::port::client::Client as IoxClient;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::*;
-use iceoryx2::request_mut::RequestMut;
-use iceoryx2::service::builder::request_response::RequestResponseOpenError;
-use iceoryx2::service::port_factory::client::ClientCreateError;
-use lhgd_shared::wire::{GoalResponse, Point, RequestHeader, ServiceNames};
+use lhgd_shared::wire::{GoalResponse, Point, RequestHeader};
 use lhgd_shared::{DEFAULT_SERVICE, Status, WIRE_VERSION, limits};
 
+use crate::local::{self, LocalLink};
 use crate::query::{GoalAnswer, GoalQuery, RequestError};
+#[cfg(feature = "zenoh")]
+use crate::remote::{self, ZenohLink};
 
-type Svc = ipc::Service;
-type Pending = PendingResponse<Svc, [Point], RequestHeader, GoalResponse, ()>;
-type Request = RequestMut<Svc, [Point], RequestHeader, GoalResponse, ()>;
-type UninitRequest = iceoryx2::request_mut_uninit::RequestMutUninit<
-    Svc,
-    [core::mem::MaybeUninit<Point>],
-    RequestHeader,
-    GoalResponse,
-    (),
->;
+/// Which transport carries the requests.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum Transport {
+    /// iceoryx2 shared memory to the daemon on this host serving `service`.
+    #[default]
+    Local,
+    /// Zenoh to an `lhgd-gateway` (and the daemon behind it) on another host.
+    #[cfg(feature = "zenoh")]
+    Zenoh(ZenohEndpoint),
+}
+
+/// Where an `lhgd-gateway` listens, for [`Transport::Zenoh`].
+#[cfg(feature = "zenoh")]
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ZenohEndpoint {
+    /// The gateway's key expression, e.g. `lhgd/planner-1/goal_pose`.
+    pub key: String,
+    /// Zenoh locators of the gateway, e.g. `tcp/10.0.0.5:7447`.
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 config file for what these fields do not set (TLS,
+    /// access control, timeouts); `mode`, `connect/endpoints` and
+    /// multicast scouting are always set from here on top of it.
+    pub config_file: Option<std::path::PathBuf>,
+}
+
+#[cfg(feature = "zenoh")]
+impl ZenohEndpoint {
+    /// A gateway serving `key` at one locator, no config file.
+    pub fn new(key: &str, locator: &str) -> ZenohEndpoint {
+        ZenohEndpoint {
+            key: key.into(),
+            connect: vec![locator.into()],
+            config_file: None,
+        }
+    }
+
+    /// `key at locator, …` for error messages.
+    pub fn describe(&self) -> String {
+        format!("`{}` at {}", self.key, self.connect.join(", "))
+    }
+}
 
 /// How to reach the daemon.
 #[derive(Debug, Clone)]
 pub struct ClientConfig {
-    /// The daemon's `service` setting.
+    /// The daemon's `service` setting (the local transport's service name).
     pub service: String,
     /// Longest wait for one answer; also sent as the request's deadline.
     pub timeout: Duration,
     /// Largest cloud this client will send (sizes its shared-memory segment).
     pub max_points: usize,
+    /// iceoryx2 on this host (default) or Zenoh through a gateway.
+    pub transport: Transport,
 }
 
 impl Default for ClientConfig {
@@ -48,6 +75,7 @@ impl Default for ClientConfig {
             service: DEFAULT_SERVICE.into(),
             timeout: Duration::from_secs(2),
             max_points: limits::MAX_POINTS,
+            transport: Transport::Local,
         }
     }
 }
@@ -81,11 +109,25 @@ pub enum ClientError {
     VersionMismatch { daemon: u16, client: u16 },
     #[error("the daemon serving `{service}` went away; restart it, then call `reconnect`")]
     DaemonGone { service: String },
+    /// Zenoh transport: no Zenoh session could be opened to the endpoints.
+    #[error(
+        "cannot reach an lhgd-gateway at {endpoint}: {detail}; start `lhgd-gateway` there or check the locator"
+    )]
+    GatewayUnreachable { endpoint: String, detail: String },
+    /// Zenoh transport: the endpoints answer, but no gateway serves the key.
+    #[error(
+        "no lhgd-gateway serves `{key}` ({endpoint} answers, but not on that key): check the key expression"
+    )]
+    NoGateway { key: String, endpoint: String },
+    /// Zenoh transport: a request ended without an answer because no gateway
+    /// serves the key any more.
+    #[error("the lhgd-gateway serving `{key}` went away; restart it, then call `reconnect`")]
+    GatewayGone { key: String },
     #[error("request not sent: {0}")]
     Invalid(#[from] RequestError),
-    /// An iceoryx2 failure no other variant describes; `source` is
-    /// iceoryx2's own error.
-    #[error("iceoryx2: {what}: {source}")]
+    /// A transport failure no other variant describes; `source` is
+    /// iceoryx2's or Zenoh's own error.
+    #[error("transport: {what}: {source}")]
     Transport {
         what: &'static str,
         #[source]
@@ -98,14 +140,19 @@ impl ClientError {
     pub fn is_transient(&self) -> bool {
         match self {
             ClientError::Timeout { .. } | ClientError::Busy { .. } | ClientError::DaemonGone { .. } => true,
-            ClientError::DaemonNotRunning { .. } => true,
+            ClientError::DaemonNotRunning { .. }
+            | ClientError::GatewayUnreachable { .. }
+            | ClientError::GatewayGone { .. }
+            | ClientError::NoGateway { .. } => true,
             ClientError::Rejected { status, .. } => status.is_transient(),
             _ => false,
         }
     }
 }
 
-fn transport<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl Fn(E) -> ClientError {
+pub(crate) fn transport<E: std::error::Error + Send + Sync + 'static>(
+    what: &'static str,
+) -> impl Fn(E) -> ClientError {
     move |e| ClientError::Transport {
         what,
         source: Box::new(e),
@@ -120,47 +167,42 @@ fn next_request_id() -> u64 {
     ((std::process::id() as u64) << 32) | (NEXT_ID.fetch_add(1, Ordering::Relaxed) & 0xffff_ffff)
 }
 
+enum Link {
+    // Boxed: the iceoryx2 ports are ~3 KB, the Zenoh session a pointer.
+    Local(Box<LocalLink>),
+    #[cfg(feature = "zenoh")]
+    Zenoh(ZenohLink),
+}
+
 /// A connection to the daemon. Not `Send`: create one per thread.
 pub struct Client {
     config: ClientConfig,
-    // Field order is drop order: ports before the node.
-    port: IoxClient<Svc, [Point], RequestHeader, GoalResponse, ()>,
-    wake_daemon: Notifier<Svc>,
-    listener: Listener<Svc>,
-    listener_id: u128,
-    last_liveness_check: std::cell::Cell<Instant>,
-    /// Smoothed round trip of this client's recent answers (µs); decides
-    /// whether waiting starts with a short spin (see [`spin_window`]).
-    recent_rtt_us: std::cell::Cell<f64>,
-    node: Node<Svc>,
+    link: Link,
 }
 
-/// Round trips at or below this are answered faster than a sleep/wake-up
-/// costs, so the client polls for them instead of sleeping.
-const SPIN_IF_RTT_BELOW: Duration = Duration::from_micros(200);
-
-/// How long to poll before sleeping: twice the smoothed round trip when
-/// recent answers came back within [`SPIN_IF_RTT_BELOW`], else nothing — a
-/// client whose requests take milliseconds (the daemon computing) never spins
-/// and leaves the CPU to the daemon.
-fn spin_window(recent_rtt_us: f64) -> Duration {
-    // Not finite (no answer yet) or slow: sleep at once.
-    if !(recent_rtt_us.is_finite() && recent_rtt_us <= SPIN_IF_RTT_BELOW.as_secs_f64() * 1e6) {
-        return Duration::ZERO;
-    }
-    (Duration::from_secs_f64(recent_rtt_us.max(0.0) / 1e6) * 2).min(SPIN_IF_RTT_BELOW)
-}
-
-/// A request buffer loaned from shared memory; write the cloud with
-/// [`Loan::points_mut`], then hand it to [`Client::send_loan`].
+/// A request buffer for the caller to fill in place: loaned from shared
+/// memory on the local transport, on the heap over Zenoh. Write the cloud
+/// with [`Loan::points_mut`], then hand it to [`Client::send_loan`].
 pub struct Loan {
-    request: Request,
+    buffer: LoanBuffer,
+}
+
+enum LoanBuffer {
+    Shared(local::Request),
+    #[cfg(feature = "zenoh")]
+    Heap(Vec<Point>),
+}
+
+enum PendingAnswer {
+    Local(local::Pending),
+    #[cfg(feature = "zenoh")]
+    Zenoh(remote::Pending),
 }
 
 /// A sent request whose answer has not been collected. Dropping it abandons
 /// the request (the daemon skips or discards it).
 pub struct InFlight {
-    pending: Pending,
+    pending: PendingAnswer,
     request_id: u64,
     start: Instant,
 }
@@ -186,6 +228,11 @@ impl InFlight {
             Some(Status::Busy) => Err(ClientError::Busy {
                 message: response.message().to_string(),
             }),
+            // The gateway reaches no daemon: the same error as a local
+            // client whose daemon went away.
+            Some(Status::DaemonUnavailable) => Err(ClientError::DaemonGone {
+                service: format!("{} ({})", client.target(), response.message()),
+            }),
             Some(status) => Err(ClientError::Rejected {
                 request_id,
                 status,
@@ -201,13 +248,21 @@ impl InFlight {
 }
 
 impl Loan {
-    /// The cloud, in the shared-memory segment the daemon reads (zeroed on loan).
+    /// The cloud, in the buffer the request is sent from (zeroed on loan).
     pub fn points_mut(&mut self) -> &mut [Point] {
-        self.request.payload_mut()
+        match &mut self.buffer {
+            LoanBuffer::Shared(r) => r.payload_mut(),
+            #[cfg(feature = "zenoh")]
+            LoanBuffer::Heap(v) => v,
+        }
     }
 
     pub fn points(&self) -> &[Point] {
-        self.request.payload()
+        match &self.buffer {
+            LoanBuffer::Shared(r) => r.payload(),
+            #[cfg(feature = "zenoh")]
+            LoanBuffer::Heap(v) => v,
+        }
     }
 }
 
@@ -218,94 +273,24 @@ fn now_unix_ns() -> u64 {
 }
 
 impl Client {
-    /// Opens the daemon's services; fails with [`ClientError::DaemonNotRunning`]
-    /// when no daemon serves `config.service`.
+    /// Opens the connection `config.transport` names. Locally it fails with
+    /// [`ClientError::DaemonNotRunning`] when no daemon serves
+    /// `config.service`; over Zenoh with [`ClientError::GatewayUnreachable`]
+    /// or [`ClientError::NoGateway`].
     pub fn connect(config: &ClientConfig) -> Result<Client, ClientError> {
-        // iceoryx2's own notices (e.g. "no config file") are noise to a
-        // controller; IOX2_LOG_LEVEL still overrides.
-        set_log_level_from_env_or(LogLevel::Error);
-        let names = ServiceNames::new(&config.service);
-        let name = |s: &str| ServiceName::new(s).map_err(transport("service name"));
-        let node = NodeBuilder::new()
-            .name(&NodeName::new("lhgd-client").map_err(transport("node name"))?)
-            // The controller owns its signals; the client must not swallow SIGINT.
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
-            .map_err(transport("creating the node"))?;
-        let service = config.service.clone();
-        let requests = node
-            .service_builder(&name(&names.requests)?)
-            .request_response::<[Point], GoalResponse>()
-            .request_user_header::<RequestHeader>()
-            .open()
-            .map_err(|e| match e {
-                RequestResponseOpenError::DoesNotExist => ClientError::DaemonNotRunning {
-                    service: service.clone(),
-                },
-                RequestResponseOpenError::ExceedsMaxNumberOfNodes => ClientError::TooManyClients {
-                    service: service.clone(),
-                    detail: "node limit reached".into(),
-                },
-                RequestResponseOpenError::IncompatibleRequestOrResponseType
-                | RequestResponseOpenError::IncompatibleMessagingPattern => ClientError::Incompatible {
-                    service: service.clone(),
-                    detail: format!("{e:?}"),
-                },
-                other => transport("opening the request service")(other),
-            })?;
-        let port = requests
-            .client_builder()
-            .initial_max_slice_len(config.max_points.clamp(1, limits::MAX_POINTS))
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .create()
-            .map_err(|e| match e {
-                ClientCreateError::ExceedsMaxSupportedClients => ClientError::TooManyClients {
-                    service: service.clone(),
-                    detail: "client limit reached".into(),
-                },
-                other => transport("creating the client port")(other),
-            })?;
-        let wake_daemon = node
-            .service_builder(&name(&names.wake_daemon)?)
-            .event()
-            .open()
-            .map_err(|_| ClientError::DaemonNotRunning {
-                service: service.clone(),
-            })?
-            .notifier_builder()
-            .create()
-            .map_err(|e| ClientError::TooManyClients {
-                service: service.clone(),
-                detail: format!("wake-up notifier: {e:?}"),
-            })?;
-        let listener = node
-            .service_builder(&name(&names.wake_clients)?)
-            .event()
-            .open()
-            .map_err(|_| ClientError::DaemonNotRunning {
-                service: service.clone(),
-            })?
-            .listener_builder()
-            .create()
-            .map_err(|e| ClientError::TooManyClients {
-                service: service.clone(),
-                detail: format!("answer listener: {e:?}"),
-            })?;
-        let listener_id = listener.id().value();
+        let link = match &config.transport {
+            Transport::Local => Link::Local(Box::new(LocalLink::connect(config)?)),
+            #[cfg(feature = "zenoh")]
+            Transport::Zenoh(endpoint) => Link::Zenoh(ZenohLink::connect(config, endpoint)?),
+        };
         Ok(Client {
             config: config.clone(),
-            port,
-            wake_daemon,
-            listener,
-            listener_id,
-            last_liveness_check: std::cell::Cell::new(Instant::now()),
-            // Unknown until the first answer: start by sleeping.
-            recent_rtt_us: std::cell::Cell::new(f64::INFINITY),
-            node,
+            link,
         })
     }
 
-    /// Drops this connection and opens a new one (after a daemon restart).
+    /// Drops this connection and opens a new one (after a daemon or
+    /// gateway restart).
     pub fn reconnect(&mut self) -> Result<(), ClientError> {
         *self = Client::connect(&self.config)?;
         Ok(())
@@ -315,8 +300,18 @@ impl Client {
         &self.config
     }
 
+    /// The service or gateway key this client talks to, for messages.
+    fn target(&self) -> String {
+        match &self.config.transport {
+            Transport::Local => self.config.service.clone(),
+            #[cfg(feature = "zenoh")]
+            Transport::Zenoh(e) => e.key.clone(),
+        }
+    }
+
     /// Plans one query: validates it, copies its cloud straight into a loaned
-    /// shared-memory buffer, waits for the answer up to `config.timeout`.
+    /// shared-memory buffer (or a Zenoh query), waits for the answer up to
+    /// `config.timeout`.
     pub fn plan(&self, query: &GoalQuery) -> Result<GoalAnswer, ClientError> {
         self.submit(query)?.wait(self)
     }
@@ -325,11 +320,17 @@ impl Client {
     /// answer (the controller can work meanwhile).
     pub fn submit(&self, query: &GoalQuery) -> Result<InFlight, ClientError> {
         let header = self.checked_header(query, &query.cloud)?;
-        let request = self.loan_raw(query.cloud.len())?.write_from_slice(&query.cloud);
-        self.send(request, header)
+        match &self.link {
+            Link::Local(link) => {
+                let request = link.loan(query.cloud.len())?.write_from_slice(&query.cloud);
+                self.send_local(link, request, header)
+            }
+            #[cfg(feature = "zenoh")]
+            Link::Zenoh(link) => Self::send_zenoh(link, &header, &query.cloud),
+        }
     }
 
-    /// Loans a request buffer of `n_points` for the caller to fill in place.
+    /// A request buffer of `n_points` for the caller to fill in place.
     pub fn loan(&self, n_points: usize) -> Result<Loan, ClientError> {
         let max = self.config.max_points.min(limits::MAX_POINTS);
         if n_points > max {
@@ -341,10 +342,12 @@ impl Client {
             }
             .into());
         }
-        let request = self.loan_raw(n_points)?;
-        Ok(Loan {
-            request: request.write_from_fn(|_| [0.0; 3]),
-        })
+        let buffer = match &self.link {
+            Link::Local(link) => LoanBuffer::Shared(link.loan(n_points)?.write_from_fn(|_| [0.0; 3])),
+            #[cfg(feature = "zenoh")]
+            Link::Zenoh(_) => LoanBuffer::Heap(vec![[0.0; 3]; n_points]),
+        };
+        Ok(Loan { buffer })
     }
 
     /// Sends a loaned request with `query`'s other fields and waits for the
@@ -358,24 +361,44 @@ impl Client {
             .into());
         }
         let header = self.checked_header(query, loan.points())?;
-        self.send(loan.request, header)?.wait(self)
+        let inflight = match (&self.link, loan.buffer) {
+            (Link::Local(link), LoanBuffer::Shared(request)) => self.send_local(link, request, header)?,
+            #[cfg(feature = "zenoh")]
+            (Link::Zenoh(link), LoanBuffer::Heap(cloud)) => Self::send_zenoh(link, &header, &cloud)?,
+            #[cfg(feature = "zenoh")]
+            _ => {
+                return Err(RequestError {
+                    status: Status::BadParameter,
+                    message: "send_loan: the loan came from a connection of another transport".into(),
+                }
+                .into());
+            }
+        };
+        inflight.wait(self)
     }
 
     /// Sends a wire header and cloud exactly as given, with no client-side
     /// checks, and returns the daemon's raw response. For conformance and
     /// fault tests that must reach the daemon with what a foreign client
-    /// could send; controllers use [`Client::plan`]. A zero `listener_id`
-    /// is replaced by this client's; any other is sent as given.
+    /// could send, and for the gateway; controllers use [`Client::plan`].
+    /// Locally a zero `listener_id` is replaced by this client's; any other
+    /// is sent as given. Over Zenoh the gateway sets its own.
     pub fn send_header(
         &self,
         mut header: RequestHeader,
         cloud: &[Point],
     ) -> Result<GoalResponse, ClientError> {
-        if header.listener() == 0 {
-            header.set_listener(self.listener_id);
-        }
-        let request = self.loan_raw(cloud.len())?.write_from_slice(cloud);
-        let inflight = self.send(request, header)?;
+        let inflight = match &self.link {
+            Link::Local(link) => {
+                if header.listener() == 0 {
+                    header.set_listener(link.listener_id);
+                }
+                let request = link.loan(cloud.len())?.write_from_slice(cloud);
+                self.send_local(link, request, header)?
+            }
+            #[cfg(feature = "zenoh")]
+            Link::Zenoh(link) => Self::send_zenoh(link, &header, cloud)?,
+        };
         self.wait_response(&inflight)
     }
 
@@ -385,121 +408,57 @@ impl Client {
         header
             .decode(cloud, self.config.max_points)
             .map_err(RequestError::from)?;
-        header.set_listener(self.listener_id);
+        match &self.link {
+            Link::Local(link) => header.set_listener(link.listener_id),
+            // Over Zenoh the listener is the gateway's business (0 here).
+            #[cfg(feature = "zenoh")]
+            Link::Zenoh(_) => {}
+        }
         header.deadline_unix_ns = now_unix_ns().saturating_add(self.config.timeout.as_nanos() as u64);
         Ok(header)
     }
 
-    fn loan_raw(&self, n: usize) -> Result<UninitRequest, ClientError> {
-        self.port
-            .loan_slice_uninit(n)
-            .map_err(transport("loaning a request buffer"))
+    fn send_local(
+        &self,
+        link: &LocalLink,
+        request: local::Request,
+        header: RequestHeader,
+    ) -> Result<InFlight, ClientError> {
+        let start = Instant::now();
+        let pending = link.send(request, header)?;
+        Ok(InFlight {
+            pending: PendingAnswer::Local(pending),
+            request_id: header.request_id,
+            start,
+        })
     }
 
-    fn send(&self, mut request: Request, header: RequestHeader) -> Result<InFlight, ClientError> {
-        *request.user_header_mut() = header;
+    #[cfg(feature = "zenoh")]
+    fn send_zenoh(
+        link: &ZenohLink,
+        header: &RequestHeader,
+        cloud: &[Point],
+    ) -> Result<InFlight, ClientError> {
         let start = Instant::now();
-        let pending = request.send().map_err(transport("sending"))?;
-        if pending.number_of_server_connections() == 0 {
-            return Err(ClientError::DaemonGone {
-                service: self.config.service.clone(),
-            });
-        }
-        self.wake_daemon
-            .notify()
-            .map_err(transport("waking the daemon"))?;
+        let pending = link.send(header, cloud)?;
         Ok(InFlight {
-            pending,
+            pending: PendingAnswer::Zenoh(pending),
             request_id: header.request_id,
             start,
         })
     }
 
     fn wait_response(&self, inflight: &InFlight) -> Result<GoalResponse, ClientError> {
-        self.wait(&inflight.pending, inflight.request_id, inflight.start)
-    }
-
-    /// Polls briefly when this client's answers come back within
-    /// microseconds ([`spin_window`]), then sleeps on the listener until the
-    /// answer arrives, the daemon goes away or the timeout passes.
-    fn wait(&self, pending: &Pending, request_id: u64, start: Instant) -> Result<GoalResponse, ClientError> {
-        // How often a sleeping client checks that the daemon still lives.
-        const LIVENESS: Duration = Duration::from_millis(100);
-        let ours = |pending: &Pending| -> Result<Option<GoalResponse>, ClientError> {
-            while let Some(r) = pending.receive().map_err(transport("receiving"))? {
-                // An answer meant for a dead client whose connection slot this
-                // client inherited can arrive here; the id tells them apart.
-                if r.payload().request_id == request_id {
-                    return Ok(Some(*r.payload()));
-                }
+        match (&self.link, &inflight.pending) {
+            (Link::Local(link), PendingAnswer::Local(p)) => link.wait(p, inflight.request_id, inflight.start),
+            #[cfg(feature = "zenoh")]
+            (Link::Zenoh(link), PendingAnswer::Zenoh(p)) => link.wait(p, inflight.request_id, inflight.start),
+            #[cfg(feature = "zenoh")]
+            _ => Err(RequestError {
+                status: Status::BadParameter,
+                message: "this request was sent on a connection of another transport".into(),
             }
-            Ok(None)
-        };
-        let answered = |r: GoalResponse| {
-            let rtt = start.elapsed().as_secs_f64() * 1e6;
-            let old = self.recent_rtt_us.get();
-            self.recent_rtt_us.set(if old.is_finite() {
-                0.75 * old + 0.25 * rtt
-            } else {
-                rtt
-            });
-            Ok(r)
-        };
-        let spin_until = start + spin_window(self.recent_rtt_us.get());
-        while Instant::now() < spin_until {
-            if let Some(r) = ours(pending)? {
-                return answered(r);
-            }
-            std::hint::spin_loop();
+            .into()),
         }
-        loop {
-            if let Some(r) = ours(pending)? {
-                return answered(r);
-            }
-            if !pending.is_connected() {
-                // The daemon drops its side right after answering: the answer
-                // may have landed between the receive above and this check.
-                if let Some(r) = ours(pending)? {
-                    return answered(r);
-                }
-                return Err(ClientError::DaemonGone {
-                    service: self.config.service.clone(),
-                });
-            }
-            let left = self.config.timeout.saturating_sub(start.elapsed());
-            if left.is_zero() {
-                return Err(ClientError::Timeout {
-                    request_id,
-                    after: self.config.timeout,
-                });
-            }
-            // Another request's late answer can wake us too: loop and check.
-            self.listener
-                .timed_wait(|_| {}, left.min(LIVENESS))
-                .map_err(transport("waiting"))?;
-            if start.elapsed() > LIVENESS && self.last_liveness_check.get().elapsed() >= LIVENESS {
-                // A SIGKILLed daemon leaves its server port registered. Living
-                // processes reclaim dead ones in iceoryx2; doing it here drops
-                // the dead server, which `is_connected` then reports. A node
-                // counts as dead only when its process is gone (lock-based
-                // monitoring), so a busy but live daemon is never given up.
-                self.last_liveness_check.set(Instant::now());
-                let _ = self.node.try_cleanup_dead_nodes();
-            }
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_fast_answers_make_the_client_spin() {
-        assert_eq!(spin_window(f64::INFINITY), Duration::ZERO, "no answer yet: sleep");
-        assert_eq!(spin_window(30_000.0), Duration::ZERO, "a planning request: sleep");
-        assert_eq!(spin_window(201.0), Duration::ZERO);
-        assert_eq!(spin_window(20.0), Duration::from_micros(40));
-        assert_eq!(spin_window(150.0), SPIN_IF_RTT_BELOW, "capped");
     }
 }

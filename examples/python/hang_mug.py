@@ -35,9 +35,9 @@ STATUS = [
     "Ok", "VersionMismatch", "TooLarge", "TooFewPoints", "NonFinite", "NotUnitQuaternion",
     "UnknownRack", "UnknownMug", "UngroundedInstruction", "HookNotOnRack", "BadEmbedding",
     "BadParameter", "DeadlineExceeded", "Busy", "ShuttingDown", "Internal",
-    "OutOfWorkspace", "PoseNotEstimable", "Unplannable",
+    "OutOfWorkspace", "PoseNotEstimable", "Unplannable", "DaemonUnavailable",
 ]
-RETRY = {"Busy", "DeadlineExceeded", "ShuttingDown"}  # docs/WIRE.md "retry?" column
+RETRY = {"Busy", "DeadlineExceeded", "ShuttingDown", "DaemonUnavailable"}  # docs/WIRE.md "retry?" column
 
 
 class Point(ctypes.c_float * 3):

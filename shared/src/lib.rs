@@ -5,6 +5,7 @@
 //! [`wire`] holds the zero-copy request/response types exchanged over
 //! iceoryx2; the codes and limits below are their contract.
 
+pub mod frame;
 pub mod wire;
 
 /// Version of the wire contract. A request with another version is rejected
@@ -86,10 +87,13 @@ pub enum Status {
     /// The request's own numbers made the model or the correction produce
     /// non-finite values; it fails the same way every time.
     Unplannable = 18,
+    /// Only from `lhgd-gateway`: the daemon behind it is not running or
+    /// went away (the gateway reconnects by itself once it is back).
+    DaemonUnavailable = 19,
 }
 
 impl Status {
-    pub const ALL: [Status; 19] = [
+    pub const ALL: [Status; 20] = [
         Status::Ok,
         Status::VersionMismatch,
         Status::TooLarge,
@@ -109,6 +113,7 @@ impl Status {
         Status::OutOfWorkspace,
         Status::PoseNotEstimable,
         Status::Unplannable,
+        Status::DaemonUnavailable,
     ];
 
     /// The code on the wire.
@@ -143,6 +148,7 @@ impl Status {
             Status::OutOfWorkspace => "a coordinate or the cloud's extent is outside the workspace bound",
             Status::PoseNotEstimable => "no mug pose given and none could be estimated from the cloud",
             Status::Unplannable => "the request's numbers make the model produce non-finite values",
+            Status::DaemonUnavailable => "the gateway reaches no lhgd-daemon (not running or restarting)",
         }
     }
 
@@ -152,7 +158,7 @@ impl Status {
     pub fn is_transient(self) -> bool {
         matches!(
             self,
-            Status::Busy | Status::DeadlineExceeded | Status::ShuttingDown
+            Status::Busy | Status::DeadlineExceeded | Status::ShuttingDown | Status::DaemonUnavailable
         )
     }
 
@@ -178,6 +184,7 @@ impl Status {
             Status::OutOfWorkspace => "OutOfWorkspace",
             Status::PoseNotEstimable => "PoseNotEstimable",
             Status::Unplannable => "Unplannable",
+            Status::DaemonUnavailable => "DaemonUnavailable",
         }
     }
 }

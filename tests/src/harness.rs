@@ -106,10 +106,16 @@ impl DaemonProcess {
         extra: &[&str],
         timeout: Duration,
     ) -> DaemonProcess {
+        let mut args = vec!["--config".to_string(), config.display().to_string()];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        Self::start_args(exe, &args, service, timeout)
+    }
+
+    /// Starts `exe args…` (a daemon or a gateway: any process that logs a
+    /// `ready` line on stderr) and waits (≤ `timeout`) for that line.
+    pub fn start_args(exe: &Path, args: &[String], service: &str, timeout: Duration) -> DaemonProcess {
         let mut child = Command::new(exe)
-            .arg("--config")
-            .arg(config)
-            .args(extra)
+            .args(args)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()

@@ -74,6 +74,7 @@ fn connect(service: &str, timeout: Duration) -> Result<Client, ClientError> {
         service: service.into(),
         timeout,
         max_points: 4096,
+        ..ClientConfig::default()
     })
 }
 

@@ -235,6 +235,7 @@ fn a_full_queue_answers_busy_and_serves_the_rest() {
                 service: d.service.clone(),
                 timeout: Duration::from_secs(60),
                 max_points: 2048,
+                ..ClientConfig::default()
             })
             .unwrap()
         })

@@ -57,11 +57,17 @@ fn every_status_a_request_can_cause_has_a_documented_case() {
     // depend on the daemon's state, not on the request. Unplannable is
     // defence in depth: no request inside the workspace bound is known to
     // cause it (the isolation fuzz reaches it only by bypassing the bound).
+    // DaemonUnavailable comes from the gateway's state (tests/tests/zenoh.rs).
     let caused: Vec<Status> = Malformation::ALL.iter().map(|m| m.expected()).collect();
     for s in Status::ALL {
         let state_dependent = matches!(
             s,
-            Status::Ok | Status::Busy | Status::ShuttingDown | Status::Internal | Status::Unplannable
+            Status::Ok
+                | Status::Busy
+                | Status::ShuttingDown
+                | Status::Internal
+                | Status::Unplannable
+                | Status::DaemonUnavailable
         );
         assert!(
             state_dependent || caused.contains(&s),

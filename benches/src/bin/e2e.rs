@@ -1,7 +1,9 @@
 //! End-to-end latency and throughput of goal-pose queries through real
 //! processes: the in-process floor, the iceoryx2 daemon (batching on and
-//! off), the IPC-only mode (fixed answers: transport cost alone) and the
-//! Unix-socket + bincode 2 baseline, all in one run on one machine.
+//! off), the IPC-only mode (fixed answers: transport cost alone), the same
+//! through `lhgd-gateway` over Zenoh on loopback (its overhead over the local
+//! path), and the Unix-socket + bincode 2 baseline, all in one run on one
+//! machine.
 //!
 //! `cargo run --release -p lhgd-benches --bin e2e -- [--requests 200] [--runs 3] [--quick] [--out DIR]`
 //!
@@ -31,7 +33,7 @@ use clap::Parser;
 static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
 use lhgd_benches::queries::{self, query};
 use lhgd_benches::uds::{UdsRequest, UdsResponse, read_frame, write_frame};
-use lhgd_client::{Client, ClientConfig, GoalQuery, Instruction};
+use lhgd_client::{Client, ClientConfig, GoalQuery, Instruction, Transport, ZenohEndpoint};
 use lhgd_engine::pipeline::Pipeline;
 use lhgd_tests::harness::{DaemonProcess, unique_service, write_config};
 use serde_json::{Value, json};
@@ -85,11 +87,19 @@ fn worker(a: &Args) {
     let mut errors = 0usize;
     let mut start = unix_ns();
     match a.transport.as_str() {
-        "iox" => {
+        "iox" | "zenoh" => {
+            let transport = match a.target.split_once('|') {
+                // `key|locator`: through a gateway.
+                Some((key, locator)) if a.transport == "zenoh" => {
+                    Transport::Zenoh(ZenohEndpoint::new(key, locator))
+                }
+                _ => Transport::Local,
+            };
             let client = Client::connect(&ClientConfig {
                 service: a.target.clone(),
                 timeout: Duration::from_secs(60),
                 max_points: a.points,
+                transport,
             })
             .expect("connect");
             for i in 0..a.warmup {
@@ -250,6 +260,24 @@ fn bench_daemon() -> PathBuf {
     std::env::current_exe()
         .unwrap()
         .with_file_name("lhgd-bench-daemon")
+}
+
+/// An `lhgd-gateway` in front of daemon `d` on a free loopback port;
+/// returns it and the worker target `key|locator`.
+fn start_gateway(d: &DaemonProcess) -> (DaemonProcess, String) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let key = format!("lhgd-bench/{}/goal_pose", d.pid());
+    let locator = format!("tcp/127.0.0.1:{port}");
+    let args: Vec<String> = ["--service", &d.service, "--key", &key, "--listen", &locator]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let exe = std::env::current_exe().unwrap().with_file_name("lhgd-gateway");
+    let g = DaemonProcess::start_args(&exe, &args, &d.service, Duration::from_secs(60));
+    (g, format!("{key}|{locator}"))
 }
 
 fn start_daemon(dir: &Path, tag: &str, overrides: &[(&str, &str)], extra: &[&str]) -> DaemonProcess {
@@ -441,6 +469,18 @@ fn run_once(
     for &c in &clients[1..] {
         rows.push(run_workers("iceoryx2", "iox", &d.service, c, &mix, 1024, k_main));
     }
+    let (mut g, target) = start_gateway(&d);
+    rows.push(run_workers(
+        "Zenoh via lhgd-gateway",
+        "zenoh",
+        &target,
+        1,
+        &mix,
+        1024,
+        k_main,
+    ));
+    g.signal("TERM");
+    g.wait_exit(Duration::from_secs(30));
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
 
@@ -473,6 +513,21 @@ fn run_once(
             k_main,
         ));
     }
+    // The same fixed answers through the gateway: what Zenoh adds.
+    let (mut g, target) = start_gateway(&d);
+    for pts in [1024, big] {
+        rows.push(run_workers(
+            "Zenoh IPC-only",
+            "zenoh",
+            &target,
+            1,
+            &ipc,
+            pts,
+            k_main,
+        ));
+    }
+    g.signal("TERM");
+    g.wait_exit(Duration::from_secs(30));
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
 
@@ -563,6 +618,26 @@ fn main() {
         spread(&idle).1,
         spread(&idle).2
     );
+    // What Zenoh adds to a request: the same fixed answers both ways.
+    let p50 = |path: &str, pts: usize| {
+        rows.iter()
+            .find(|r| r.path == path && r.points == pts)
+            .map_or(f64::NAN, |r| r.p50_us)
+    };
+    let big = if a.quick { 2048 } else { 16384 };
+    let overhead: Vec<(usize, f64)> = [1024, big]
+        .iter()
+        .map(|&pts| {
+            let (z, l) = (p50("Zenoh IPC-only", pts), p50("iceoryx2 IPC-only", pts));
+            println!(
+                "Zenoh overhead over the local path, {pts} points: p50 {:.3} ms ({:.3} − {:.3} ms).",
+                (z - l) / 1e3,
+                z / 1e3,
+                l / 1e3
+            );
+            (pts, z - l)
+        })
+        .collect();
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -584,6 +659,7 @@ fn main() {
         "requests_per_row": requests, "ipc_requests": ipc_requests, "warmup_per_client": a.warmup, "runs": runs,
         "daemon_start_to_ready_s": ready, "daemon_idle_cpu_percent": idle,
         "elapsed_s": elapsed, "rows": json_rows,
+        "zenoh_overhead_p50_us": overhead.iter().map(|(pts, d)| json!({"points": pts, "overhead_us": d})).collect::<Vec<_>>(),
         "per_run": all_runs.iter().map(|run| run.iter().map(|r| json!({"path": r.path, "points": r.points, "k": r.k,
             "clients": r.clients, "p50_us": r.p50_us, "p99_us": r.p99_us, "p999_us": r.p999_us, "throughput_rps": r.throughput})).collect::<Vec<_>>()).collect::<Vec<_>>(),
     });

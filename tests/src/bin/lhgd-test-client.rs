@@ -52,6 +52,7 @@ fn main() {
         service: a.service.clone(),
         timeout: Duration::from_millis(a.timeout_ms),
         max_points: a.points.max(2048),
+        ..ClientConfig::default()
     };
     let client = match Client::connect(&config) {
         Ok(c) => c,
