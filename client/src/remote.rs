@@ -166,7 +166,9 @@ impl ZenohLink {
                     Err(e) => {
                         return Err(ClientError::Transport {
                             what: "the gateway's reply",
-                            source: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned().into(),
+                            source: String::from_utf8_lossy(&e.payload().to_bytes())
+                                .into_owned()
+                                .into(),
                         });
                     }
                 },
