@@ -271,6 +271,8 @@ fn eval_quick_writes_every_table_with_computed_numbers_and_keeps_the_commentary(
         "ΔT ∘ T_true",
         "independent mesh judge",
         "Where the top answers went",
+        "## Fast mode",
+        "paired Δ",
     ] {
         assert!(md.contains(section), "no `{section}` in:\n{md}");
     }
@@ -287,7 +289,7 @@ fn eval_quick_writes_every_table_with_computed_numbers_and_keeps_the_commentary(
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
     let rows = |t: &str| j[t].as_array().unwrap_or_else(|| panic!("no {t}")).clone();
-    for t in ["settings", "table1", "table2", "table3", "fig9"] {
+    for t in ["settings", "table1", "table2", "table3", "fig9", "steps"] {
         for r in rows(t) {
             for key in [
                 "sr_nt_one_sample",
@@ -308,6 +310,15 @@ fn eval_quick_writes_every_table_with_computed_numbers_and_keeps_the_commentary(
         }
     }
     assert_eq!(rows("fig9").len(), 5);
+    // Fast mode under --quick: T = 50 and one fewer-step T, per split, the
+    // fast rows paired with the reference (lost + gained ≤ trials).
+    let steps = rows("steps");
+    assert_eq!(steps.len(), 4, "{steps:?}");
+    assert_eq!(steps[0]["steps"], 50);
+    assert_eq!(steps[1]["steps"], 25);
+    let d = steps[1]["paired_delta"].as_f64().unwrap();
+    let sr = |r: &serde_json::Value| r["sr_total"].as_f64().unwrap();
+    assert!((d - (sr(&steps[1]) - sr(&steps[0]))).abs() < 1e-9, "{steps:?}");
     // Two blocks (unseen, out of family) of seven settings.
     assert_eq!(rows("settings").len(), 14);
     // The imported-mesh row ran on imported meshes, not refused for want of one.

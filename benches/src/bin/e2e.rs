@@ -500,6 +500,22 @@ fn run_once(
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
 
+    // The fast mode (`diffusion.steps`, never the default): the same
+    // requests with the reverse diffusion respaced to fewer steps.
+    for steps in [25, 10] {
+        eprintln!("iceoryx2 daemon, T = {steps} …");
+        let to = format!("steps = {steps}");
+        let mut d = start_daemon(dir, "e2e-fast", &[("steps = 50", to.as_str())], &[]);
+        for (label, load) in [
+            (format!("iceoryx2, T = {steps}"), &mix),
+            (format!("iceoryx2, T = {steps}, one view, unknown mug"), &view),
+        ] {
+            rows.push(run_workers(&label, "iox", &d.service, 1, load, 1024, k_main));
+        }
+        d.signal("TERM");
+        d.wait_exit(Duration::from_secs(60));
+    }
+
     eprintln!("IPC-only (fixed answers) …");
     let mut d = start_daemon(dir, "e2e-ipc", &[], &["--ipc-only"]);
     for pts in [1024, big] {

@@ -75,7 +75,7 @@ pub struct Args {
     /// One rack, one seen and one unseen mug, 1 trial each: minutes, same code.
     #[arg(long)]
     pub quick: bool,
-    /// Comma-separated subset: settings,table1,table2,table3,fig9.
+    /// Comma-separated subset: settings,table1,table2,table3,fig9,steps.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Output folder: EVAL.md, eval.json, fig9.png.
@@ -605,8 +605,14 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
 }
 
 fn load(assets: &Path, weights: &Path, gdc: GdcParams) -> Result<Pipeline> {
+    load_steps(assets, weights, gdc, None)
+}
+
+/// [`load`] with `steps` respaced reverse-diffusion steps (`None` = as trained).
+fn load_steps(assets: &Path, weights: &Path, gdc: GdcParams, steps: Option<usize>) -> Result<Pipeline> {
     let cfg = PipelineConfig {
         gdc,
+        steps,
         ..PipelineConfig::defaults(assets.to_path_buf(), weights.to_path_buf())
     };
     Pipeline::load(cfg, &Device::flex()).with_context(|| format!("loading {}", weights.display()))
@@ -1321,6 +1327,168 @@ impl Bench<'_> {
             json: js,
         })
     }
+
+    /// The fast mode (issue #15): the primary row's trials (same seeds,
+    /// scenes and clouds) with fewer, respaced reverse-diffusion steps,
+    /// paired against the trained T.
+    fn steps(&self) -> Result<Section> {
+        let trained = self.lhgd.sampler.config.scheduler.inference_steps;
+        let ts: Vec<usize> = FAST_STEPS
+            .iter()
+            .copied()
+            .filter(|&t| t < trained)
+            .take(if self.o.quick { 1 } else { usize::MAX })
+            .collect();
+        let fast: Vec<(usize, Pipeline)> = ts
+            .iter()
+            .map(|&t| {
+                load_steps(
+                    &self.o.assets,
+                    &self.o.models.join("lhgd"),
+                    self.gdc.clone(),
+                    Some(t),
+                )
+                .map(|p| (t, p))
+            })
+            .collect::<Result<_>>()?;
+        let mut body = format!(
+            "## Fast mode — fewer reverse-diffusion steps (primary setting, paired)
+
+The primary row's trials (same seeds, scenes and clouds: unknown mug, one camera view, pose given) with the reverse diffusion respaced from T = {trained} to fewer steps (`diffusion.steps` in the daemon's config; never the default). *Paired Δ* is SR_total at T minus SR_total at T = {trained} over the same trials, with a 95 % interval for paired proportions (Wald, over trials); *lost / gained* count the trials that succeed at one T only. A T is worth offering only if it loses ≤ 1 point (the Δ itself, and its interval says how sure that is). *ms per plan* is this run's time per query (rayon-parallel trials, so comparable within the table only).\n\n"
+        );
+        let mut js = Vec::new();
+        for (split, mugs) in [
+            ("unseen instances", &self.unseen),
+            ("out-of-family mugs", &self.ood),
+        ] {
+            // Seed base 10: the primary row's trials.
+            let t = self.trials_for(mugs, &self.racks, &each_hook, 10, USER);
+            let base = run_trials(
+                &self.lhgd,
+                &self.judges,
+                &self.demos,
+                &t,
+                self.o.k,
+                &format!("fast mode {split}: T = {trained}"),
+            );
+            let b = summarise(&format!("T = {trained}"), &base);
+            let mut rows = vec![vec![
+                format!("T = {trained} (as trained)"),
+                pct_ci(&b),
+                pct(b.drop),
+                "–".into(),
+                "–".into(),
+                format!("{:.0}", b.ms),
+                "reference".into(),
+            ]];
+            let mut j = row_json(&b);
+            j["split"] = json!(split);
+            j["steps"] = json!(trained);
+            js.push(j);
+            for (steps, p) in &fast {
+                let o = run_trials(
+                    p,
+                    &self.judges,
+                    &self.demos,
+                    &t,
+                    self.o.k,
+                    &format!("fast mode {split}: T = {steps}"),
+                );
+                let r = summarise(&format!("T = {steps}"), &o);
+                let d = Paired::of(&base, &o);
+                rows.push(vec![
+                    format!("T = {steps}"),
+                    pct_ci(&r),
+                    pct(r.drop),
+                    format!(
+                        "{:+.1} [{:+.1}, {:+.1}]",
+                        d.delta * 100.0,
+                        d.ci.0 * 100.0,
+                        d.ci.1 * 100.0
+                    ),
+                    format!("{} / {}", d.lost, d.gained),
+                    format!("{:.0}", r.ms),
+                    if d.delta >= -0.01 {
+                        "≤ 1 point lost: may be offered".into()
+                    } else {
+                        "loses > 1 point: not offered".into()
+                    },
+                ]);
+                let mut j = row_json(&r);
+                j["split"] = json!(split);
+                j["steps"] = json!(steps);
+                j["paired_delta"] = json!(d.delta);
+                j["paired_ci"] = json!([d.ci.0, d.ci.1]);
+                j["lost"] = json!(d.lost);
+                j["gained"] = json!(d.gained);
+                js.push(j);
+            }
+            body += &format!(
+                "### {split} ({} mugs × {} racks × each hook, {} trials per T)\n\n",
+                mugs.len(),
+                self.racks.len(),
+                t.len()
+            );
+            body += &md_table(
+                &[
+                    "steps",
+                    "SR_total [95 %]",
+                    "drop",
+                    "paired Δ, points [95 %]",
+                    "lost / gained",
+                    "ms per plan",
+                    "verdict",
+                ],
+                &rows,
+            );
+            body += "\n";
+        }
+        Ok(Section {
+            markdown: body,
+            json: js,
+        })
+    }
+}
+
+/// The step counts the fast-mode section tries below the trained T.
+const FAST_STEPS: [usize; 2] = [25, 10];
+
+/// SR_total at a fast T against the trained T over the same trials.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Paired {
+    /// SR_total(fast) − SR_total(reference).
+    delta: f64,
+    /// 95 % Wald interval of `delta` for paired proportions.
+    ci: (f64, f64),
+    /// Trials that succeed at the reference only / at the fast T only.
+    lost: usize,
+    gained: usize,
+}
+
+impl Paired {
+    fn of(reference: &[Outcome], fast: &[Outcome]) -> Paired {
+        assert_eq!(reference.len(), fast.len(), "paired trials");
+        let n = reference.len().max(1) as f64;
+        let lost = reference
+            .iter()
+            .zip(fast)
+            .filter(|(r, f)| r.total && !f.total)
+            .count();
+        let gained = reference
+            .iter()
+            .zip(fast)
+            .filter(|(r, f)| !r.total && f.total)
+            .count();
+        let (b, c) = (lost as f64, gained as f64);
+        let delta = (c - b) / n;
+        let se = ((b + c) - (c - b).powi(2) / n).max(0.0).sqrt() / n;
+        Paired {
+            delta,
+            ci: ((delta - 1.96 * se).max(-1.0), (delta + 1.96 * se).min(1.0)),
+            lost,
+            gained,
+        }
+    }
 }
 
 pub fn run(o: &Args) -> Result<String> {
@@ -1420,7 +1588,7 @@ pub fn run(o: &Args) -> Result<String> {
     };
     let mut json_out = serde_json::Map::new();
     let mut body = String::new();
-    for name in ["settings", "table1", "table2", "table3", "fig9"] {
+    for name in ["settings", "table1", "table2", "table3", "fig9", "steps"] {
         if !want(name) {
             continue;
         }
@@ -1429,7 +1597,8 @@ pub fn run(o: &Args) -> Result<String> {
             "table1" => bench.table1(),
             "table2" => bench.table2(),
             "table3" => bench.table3(),
-            _ => bench.fig9(),
+            "fig9" => bench.fig9(),
+            _ => bench.steps(),
         }?;
         body += &section.markdown;
         json_out.insert(name.into(), Value::Array(section.json));
