@@ -4,6 +4,8 @@
 //! - [`forward`]: one request frame in, one response frame out — decoding,
 //!   the version check, the daemon connection and the mapping of every
 //!   failure to a wire status. No Zenoh in it.
+//! - [`dispatch`]: which worker takes a query (the most recently idle one,
+//!   so that light load keeps one daemon connection), and the bounded backlog.
 //! - [`serve`]: the Zenoh session (peer mode, listening only where told),
 //!   the queryable and its bounded queue, the worker threads, the
 //!   liveliness token clients check on connect, and the signal loop.
@@ -15,6 +17,7 @@
 //! client to the daemon, so batching, isolation and deadlines apply to
 //! remote requests exactly as to local ones.
 
+pub mod dispatch;
 pub mod forward;
 pub mod serve;
 
@@ -66,7 +69,8 @@ pub struct Cli {
     /// daemon batches them).
     #[arg(long, default_value_t = 4)]
     pub workers: usize,
-    /// Queries waiting for a worker; beyond it they are answered `Busy`.
+    /// Queries waiting while every worker is busy; beyond it they are
+    /// answered `Busy`.
     #[arg(long, default_value_t = 64)]
     pub queue: usize,
     /// Longest wait for the daemon's answer to one request, ms (the

@@ -3,11 +3,10 @@
 //!
 //! Each query's payload is a request frame; a worker forwards it
 //! ([`crate::forward::Forwarder`]) and replies with the response frame on
-//! the query's key. When every worker is busy and the queue is full, the
-//! query is answered `Busy` at once rather than left to time out.
+//! the query's key. [`crate::dispatch`] picks the worker; when every worker
+//! is busy and the backlog is full, the query is answered `Busy` at once
+//! rather than left to time out.
 
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
@@ -18,6 +17,7 @@ use zenoh::Wait;
 use zenoh::query::Query;
 
 use crate::Settings;
+use crate::dispatch::{Inbox, Outbox, dispatch};
 use crate::forward::Forwarder;
 
 /// Why the gateway could not start.
@@ -79,16 +79,15 @@ pub fn run(settings: &Settings) -> Result<(), GatewayError> {
             listen: settings.listen.join(", "),
             detail: e.to_string(),
         })?;
-    let (queue, jobs) = sync_channel::<Query>(settings.queue);
-    let jobs = Arc::new(Mutex::new(jobs));
-    let workers: Vec<_> = (0..settings.workers)
-        .map(|i| {
-            let jobs = jobs.clone();
+    let (queue, inboxes) = dispatch::<Query>(settings.workers, settings.queue);
+    let workers: Vec<_> = inboxes
+        .into_iter()
+        .map(|inbox| {
             let service = settings.service.clone();
             let timeout = settings.timeout;
             std::thread::Builder::new()
-                .name(format!("gateway-worker-{i}"))
-                .spawn(move || work(&jobs, &service, timeout))
+                .name(format!("gateway-worker-{}", inbox.id()))
+                .spawn(move || work(&inbox, &service, timeout))
                 .expect("spawning a worker thread")
         })
         .collect();
@@ -118,8 +117,8 @@ pub fn run(settings: &Settings) -> Result<(), GatewayError> {
     );
     while node.wait(Duration::from_millis(200)).is_ok() {}
     info!("termination requested: closing the gateway");
-    // Undeclaring the queryable drops its callback and with it the queue's
-    // sender: the workers finish what is queued, then see the queue closed.
+    // Undeclaring the queryable drops its callback and with it the outbox:
+    // the workers finish what is queued, then see it closed.
     let _ = token.undeclare().wait();
     let _ = queryable.undeclare().wait();
     for w in workers {
@@ -130,24 +129,14 @@ pub fn run(settings: &Settings) -> Result<(), GatewayError> {
 }
 
 /// The queryable's callback (a Zenoh thread): hand the query to a worker,
-/// or answer `Busy` when the queue is full.
-fn enqueue(queue: &SyncSender<Query>, query: Query) {
-    match queue.try_send(query) {
-        Ok(()) => {}
-        Err(TrySendError::Full(query)) => {
-            let id = request_id(&query);
-            reply(
-                &query,
-                &GoalResponse::new(id, Status::Busy, "gateway queue full; retry later"),
-            );
-        }
-        Err(TrySendError::Disconnected(query)) => {
-            let id = request_id(&query);
-            reply(
-                &query,
-                &GoalResponse::new(id, Status::ShuttingDown, "the gateway is shutting down"),
-            );
-        }
+/// or answer `Busy` when every worker is busy and the backlog is full.
+fn enqueue(queue: &Outbox<Query>, query: Query) {
+    if let Err(query) = queue.offer(query) {
+        let id = request_id(&query);
+        reply(
+            &query,
+            &GoalResponse::new(id, Status::Busy, "gateway queue full; retry later"),
+        );
     }
 }
 
@@ -156,13 +145,10 @@ fn request_id(query: &Query) -> u64 {
 }
 
 /// A worker: its own daemon connection, one query at a time.
-fn work(jobs: &Mutex<Receiver<Query>>, service: &str, timeout: Duration) {
+fn work(jobs: &Inbox<Query>, service: &str, timeout: Duration) {
     let mut forwarder = Forwarder::new(service, timeout);
-    loop {
-        // Hold the lock only to take one job.
-        let Ok(query) = jobs.lock().map_or(Err(()), |rx| rx.recv().map_err(|_| ())) else {
-            return;
-        };
+    // Ends when the queryable (and with it the outbox) is gone.
+    while let Some(query) = jobs.next() {
         let payload = query
             .payload()
             .map(|p| p.to_bytes().into_owned())
