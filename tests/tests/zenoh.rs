@@ -5,7 +5,7 @@
 //! - every malformed request gets over Zenoh the status it gets locally,
 //!   and malformed frames get theirs from the gateway;
 //! - a gateway or daemon that dies gives a clear error, and service resumes
-//!   after the restart;
+//!   after the restart; a request past its timeout ends in time;
 //! - the gateway's sockets are all on loopback (no multicast scouting).
 //!
 //! Every wait has a timeout; nothing sleeps hoping for an event.
@@ -296,6 +296,28 @@ fn a_dead_daemon_or_gateway_gives_a_clear_error_and_service_resumes_after_restar
     let a = remote
         .plan(&mug_query(5, 512, 4))
         .expect("served after the restart");
+    assert_eq!(a.candidates.len(), 4);
+}
+
+#[test]
+fn a_remote_request_past_its_timeout_ends_in_time_and_the_gateway_serves_on() {
+    let site = Site::start("timeout");
+    let hurried = Client::connect(&ClientConfig {
+        timeout: Duration::from_millis(3),
+        transport: Transport::Zenoh(site.endpoint()),
+        ..ClientConfig::default()
+    })
+    .unwrap();
+    let t = Instant::now();
+    match hurried.plan(&mug_query(6, 1024, 8)) {
+        // The client gave up, or the daemon saw the deadline pass first.
+        Err(ClientError::Timeout { .. }) => {}
+        Err(ClientError::Rejected { status, .. }) => assert_eq!(status, Status::DeadlineExceeded),
+        other => panic!("expected a timeout, got {other:?}"),
+    }
+    assert!(t.elapsed() < Duration::from_secs(5), "took {:?}", t.elapsed());
+    // The late answer is dropped, not delivered to the next request.
+    let a = site.remote().unwrap().plan(&mug_query(7, 512, 4)).unwrap();
     assert_eq!(a.candidates.len(), 4);
 }
 
