@@ -61,8 +61,12 @@ pub struct Cli {
     /// Zenoh locators to listen on (repeatable). Default: loopback only.
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     pub listen: Vec<String>,
-    /// A Zenoh JSON5 config file (TLS, access control); `mode`, `listen`
-    /// and multicast scouting are set on top of it from these flags.
+    /// Zenoh locators to connect to (repeatable), e.g. a site's Zenoh
+    /// router that controllers reach the gateway through. Default: none.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 config file (TLS, access control); `mode`, `listen`,
+    /// `connect` and multicast scouting are set on top of it from these flags.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
     /// Requests forwarded at once (each worker is one daemon client; the
@@ -85,6 +89,7 @@ pub struct Settings {
     pub service: String,
     pub key: String,
     pub listen: Vec<String>,
+    pub connect: Vec<String>,
     pub zenoh_config: Option<PathBuf>,
     pub workers: usize,
     pub queue: usize,
@@ -97,6 +102,7 @@ impl Cli {
             service: self.service.clone(),
             key: self.key.clone().unwrap_or_else(default_key),
             listen: self.listen.clone(),
+            connect: self.connect.clone(),
             zenoh_config: self.zenoh_config.clone(),
             workers: self.workers.max(1),
             queue: self.queue.max(1),
@@ -135,6 +141,15 @@ mod tests {
     fn the_defaults_listen_on_loopback_only() {
         let s = Cli::parse_from(["lhgd-gateway"]).settings();
         assert_eq!(s.listen, ["tcp/127.0.0.1:7447"]);
+        assert!(s.connect.is_empty());
+        let c = serve::session_config(&s).unwrap();
+        assert_eq!(c.get_json("mode").unwrap(), "\"peer\"");
+        assert_eq!(
+            c.get_json("listen/endpoints").unwrap(),
+            r#"["tcp/127.0.0.1:7447"]"#
+        );
+        assert_eq!(c.get_json("connect/endpoints").unwrap(), "[]");
+        assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
         assert_eq!(s.service, lhgd_shared::DEFAULT_SERVICE);
         assert!(
             s.key.starts_with("lhgd/") && s.key.ends_with("/goal_pose"),

@@ -36,7 +36,8 @@ pub enum GatewayError {
 }
 
 /// The Zenoh config of the gateway's session: peer mode, listening on
-/// `settings.listen` only, connecting nowhere, multicast scouting off.
+/// `settings.listen` only, connecting to `settings.connect` only (none by
+/// default), multicast scouting off.
 pub fn session_config(settings: &Settings) -> Result<zenoh::Config, GatewayError> {
     let mut config = match &settings.zenoh_config {
         Some(path) => zenoh::Config::from_file(path)
@@ -50,7 +51,7 @@ pub fn session_config(settings: &Settings) -> Result<zenoh::Config, GatewayError
     for (key, value) in [
         ("mode", "\"peer\"".to_string()),
         ("listen/endpoints", list(&settings.listen)),
-        ("connect/endpoints", "[]".to_string()),
+        ("connect/endpoints", list(&settings.connect)),
         ("scouting/multicast/enabled", "false".to_string()),
     ] {
         config
