@@ -275,7 +275,9 @@ fn start_gateway(d: &DaemonProcess) -> (DaemonProcess, String) {
         .iter()
         .map(|s| s.to_string())
         .collect();
-    let exe = std::env::current_exe().unwrap().with_file_name("lhgd-gateway");
+    let exe = std::env::current_exe()
+        .unwrap()
+        .with_file_name("lhgd-bench-gateway");
     let g = DaemonProcess::start_args(&exe, &args, &d.service, Duration::from_secs(60));
     (g, format!("{key}|{locator}"))
 }
