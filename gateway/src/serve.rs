@@ -150,11 +150,9 @@ fn work(jobs: &Inbox<Query>, service: &str, timeout: Duration) {
     let mut forwarder = Forwarder::new(service, timeout);
     // Ends when the queryable (and with it the outbox) is gone.
     while let Some(query) = jobs.next() {
-        let payload = query
-            .payload()
-            .map(|p| p.to_bytes().into_owned())
-            .unwrap_or_default();
-        let response = forwarder.answer(&payload);
+        // Borrowed from the query when its payload is contiguous: no copy.
+        let payload = query.payload().map(|p| p.to_bytes());
+        let response = forwarder.answer(payload.as_deref().unwrap_or_default());
         match response.status() {
             Some(Status::Ok) => debug!(request_id = response.request_id, "answered"),
             status => warn!(

@@ -57,8 +57,9 @@ pub fn encode_request(header: &RequestHeader, cloud: &[Point]) -> Vec<u8> {
 /// The request id of a frame too short or too long to decode, so that the
 /// error answer still reaches the right caller (0 when even that is cut).
 pub fn request_id_of(frame: &[u8]) -> u64 {
+    let at = core::mem::offset_of!(RequestHeader, request_id);
     frame
-        .get(16..24)
+        .get(at..at + 8)
         .map_or(0, |b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
 }
 

@@ -81,6 +81,34 @@ pub fn write_config(base: &str, dir: &Path, service: &str, overrides: &[(&str, &
     p
 }
 
+/// A Zenoh locator on 127.0.0.1 whose TCP port is free right now (the
+/// gateway started next binds it).
+pub fn free_loopback_locator() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port on 127.0.0.1")
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// Starts gateway binary `exe` in front of the daemon serving `service`, on
+/// Zenoh key `key` at `locator`, with `extra` flags, and waits for `ready`.
+pub fn start_gateway(
+    exe: &Path,
+    service: &str,
+    key: &str,
+    locator: &str,
+    extra: &[&str],
+    timeout: Duration,
+) -> DaemonProcess {
+    let args: Vec<String> = ["--service", service, "--key", key, "--listen", locator]
+        .iter()
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect();
+    DaemonProcess::start_args(exe, &args, service, timeout)
+}
+
 /// What the daemon's stderr reader reports.
 enum LogEvent {
     /// The `ready` line was read.

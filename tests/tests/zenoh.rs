@@ -10,7 +10,6 @@
 //!
 //! Every wait has a timeout; nothing sleeps hoping for an event.
 
-use std::net::TcpListener;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -18,21 +17,14 @@ use lhgd_client::{Client, ClientConfig, ClientError, GoalAnswer, Transport, Zeno
 use lhgd_shared::wire::{GoalResponse, RequestHeader};
 use lhgd_shared::{Status, WIRE_VERSION, frame};
 use lhgd_tests::clients::{Malformation, mug_query};
-use lhgd_tests::harness::{DaemonProcess, small_config, unique_service};
+use lhgd_tests::harness::{
+    DaemonProcess, free_loopback_locator, small_config, start_gateway, unique_service,
+};
 use zenoh::Wait;
 
 const DAEMON: &str = env!("CARGO_BIN_EXE_lhgd-test-daemon");
 const GATEWAY: &str = env!("CARGO_BIN_EXE_lhgd-test-gateway");
 const READY: Duration = Duration::from_secs(60);
-
-/// A TCP port on 127.0.0.1 free right now (the gateway binds it next).
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 struct Site {
     dir: tempfile::TempDir,
@@ -48,7 +40,7 @@ impl Site {
         let dir = tempfile::tempdir().unwrap();
         let service = unique_service(tag);
         let key = format!("lhgd-test/{}/{tag}/goal_pose", std::process::id());
-        let locator = format!("tcp/127.0.0.1:{}", free_port());
+        let locator = free_loopback_locator();
         let mut site = Site {
             dir,
             daemon: None,
@@ -74,23 +66,12 @@ impl Site {
     }
 
     fn start_gateway(&mut self) {
-        let args: Vec<String> = [
-            "--service",
-            &self.service,
-            "--key",
-            &self.key,
-            "--listen",
-            &self.locator,
-            "--workers",
-            "2",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        self.gateway = Some(DaemonProcess::start_args(
+        self.gateway = Some(start_gateway(
             Path::new(GATEWAY),
-            &args,
             &self.service,
+            &self.key,
+            &self.locator,
+            &["--workers", "2"],
             READY,
         ));
     }
@@ -325,7 +306,7 @@ fn a_remote_request_past_its_timeout_ends_in_time_and_the_gateway_serves_on() {
 fn connecting_where_no_gateway_serves_says_what_is_missing() {
     let site = Site::start("connect");
     // Nothing listens on this port.
-    let nowhere = ZenohEndpoint::new(&site.key, &format!("tcp/127.0.0.1:{}", free_port()));
+    let nowhere = ZenohEndpoint::new(&site.key, &free_loopback_locator());
     let cfg = |endpoint| ClientConfig {
         timeout: Duration::from_secs(5),
         transport: Transport::Zenoh(endpoint),

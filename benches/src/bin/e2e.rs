@@ -35,7 +35,10 @@ use lhgd_benches::queries::{self, query};
 use lhgd_benches::uds::{UdsRequest, UdsResponse, read_frame, write_frame};
 use lhgd_client::{Client, ClientConfig, GoalQuery, Instruction, Transport, ZenohEndpoint};
 use lhgd_engine::pipeline::Pipeline;
-use lhgd_tests::harness::{DaemonProcess, unique_service, write_config};
+use lhgd_tests::harness::{
+    DaemonProcess, free_loopback_locator, start_gateway as start_gateway_process, unique_service,
+    write_config,
+};
 use serde_json::{Value, json};
 
 #[derive(Parser)]
@@ -265,20 +268,12 @@ fn bench_daemon() -> PathBuf {
 /// An `lhgd-gateway` in front of daemon `d` on a free loopback port;
 /// returns it and the worker target `key|locator`.
 fn start_gateway(d: &DaemonProcess) -> (DaemonProcess, String) {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port();
     let key = format!("lhgd-bench/{}/goal_pose", d.pid());
-    let locator = format!("tcp/127.0.0.1:{port}");
-    let args: Vec<String> = ["--service", &d.service, "--key", &key, "--listen", &locator]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let locator = free_loopback_locator();
     let exe = std::env::current_exe()
         .unwrap()
         .with_file_name("lhgd-bench-gateway");
-    let g = DaemonProcess::start_args(&exe, &args, &d.service, Duration::from_secs(60));
+    let g = start_gateway_process(&exe, &d.service, &key, &locator, &[], Duration::from_secs(60));
     (g, format!("{key}|{locator}"))
 }
 
@@ -413,6 +408,11 @@ fn idle_cpu_percent(pid: u32, window: Duration) -> f64 {
     (c1 - c0) / 100.0 / dt * 100.0
 }
 
+/// Points of the large-cloud rows (smaller under `--quick`).
+fn big_cloud(quick: bool) -> usize {
+    if quick { 2048 } else { 16384 }
+}
+
 /// One run of every configuration.
 /// Returns the rows, and the daemon's start-to-ready time (s) and idle CPU (%).
 fn run_once(
@@ -424,7 +424,7 @@ fn run_once(
 ) -> (Vec<Row>, (f64, f64)) {
     let ks: &[usize] = if quick { &[1, 8] } else { &[1, 8, 32] };
     let clients: &[usize] = if quick { &[1, 2] } else { &[1, 2, 4, 8] };
-    let big = if quick { 2048 } else { 16384 };
+    let big = big_cloud(quick);
     let k_main = *ks.last().unwrap();
     let mix = Load {
         mix: "mix",
@@ -642,7 +642,7 @@ fn main() {
             .find(|r| r.path == path && r.points == pts)
             .map_or(f64::NAN, |r| r.p50_us)
     };
-    let big = if a.quick { 2048 } else { 16384 };
+    let big = big_cloud(a.quick);
     let overhead: Vec<(usize, f64)> = [1024, big]
         .iter()
         .map(|&pts| {
