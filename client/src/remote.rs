@@ -163,6 +163,14 @@ impl ZenohLink {
                             return Ok(response);
                         }
                     }
+                    // Zenoh ends a query that outlived its timeout (the
+                    // same length as ours) with an error reply of its own.
+                    Err(_) if Instant::now() + Duration::from_millis(5) >= deadline => {
+                        return Err(ClientError::Timeout {
+                            request_id,
+                            after: self.timeout,
+                        });
+                    }
                     Err(e) => {
                         return Err(ClientError::Transport {
                             what: "the gateway's reply",

@@ -52,7 +52,12 @@ pub struct GdcParams {
     /// Overlap tolerance (m), as in the success test.
     pub tolerance: Real,
     /// How far an unknown mug's completed model is grown to cover sensor
-    /// noise (m, [`crate::completion`]).
+    /// noise (m, [`crate::completion`]): one σ of a 1 mm depth camera by
+    /// default. Since the handle's centreline and radius are fitted (not
+    /// leaned outward per point), the model is unbiased, and GDC stopping at
+    /// its surface left half of the contacts over the success test's 0.5 mm;
+    /// 1 mm of growth makes GDC leave that gap (EVAL.md, paired: +4.8 points
+    /// on unseen instances).
     pub unknown_mug_margin: Real,
     /// Refit an unknown mug's body axis to its wall before completing it
     /// (`completion::refit`): right for a frame that is estimated or measured
@@ -70,7 +75,7 @@ impl Default for GdcParams {
             z_max: 0.05,
             z_step: 0.002,
             tolerance: crate::scene::success::OVERLAP_TOL,
-            unknown_mug_margin: 0.0,
+            unknown_mug_margin: 0.001,
             unknown_mug_refit_axis: true,
         }
     }

@@ -14,7 +14,8 @@
 use std::path::Path;
 
 use lhgd::dataset::samples::{CloudOptions, observe};
-use lhgd::judge::{MeshSolid, clear_by, penetration};
+use lhgd::judge::{MeshSolid, clear_by, handle_seen, penetration};
+use lhgd_engine::completion::CompletedMug;
 use lhgd_engine::gdc::MugModel;
 use lhgd_engine::geometry::{Pose, Real, Vec3, compose, pose, random_unit_vector, so3_exp};
 use lhgd_engine::scene::mug::MugSplit;
@@ -117,7 +118,9 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
         outliers: 0.01,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(14);
-    let (mut new, mut old) = (Counts::default(), Counts::default());
+    let (mut new, mut old, mut per_point) = (Counts::default(), Counts::default(), Counts::default());
+    // The same two completed models on the views that show the handle.
+    let (mut new_seen, mut per_point_seen) = (Counts::default(), Counts::default());
     let mut mugs = 0;
     for mug in lib
         .split(MugSplit::Unseen)
@@ -125,18 +128,34 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
     {
         mugs += 1;
         let judge = MeshSolid::of_mug(mug);
-        for (rack, rack_judge) in &racks {
+        // `LHGD_COMPLETION_VIEWS` views per (mug, rack) for a longer study (default 1).
+        let views: usize = std::env::var("LHGD_COMPLETION_VIEWS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1);
+        for (rack, rack_judge) in racks.iter().flat_map(|r| std::iter::repeat_n(r, views)) {
             // A fresh view per (mug, rack): the camera is anywhere around the mug.
             let cloud: Vec<Vec3> = observe(mug, &Pose::IDENTITY, &opts, &mut rng)
                 .into_iter()
                 .map(Vec3::from)
                 .collect();
             let model = MugModel::completed(&cloud, 0.0).expect("a 1024-point view is modelled");
+            let model_per_point = MugModel::of_completed(
+                CompletedMug::from_cloud_per_point_centreline(&cloud, 0.0)
+                    .expect("a 1024-point view is modelled"),
+            );
+            let seen = handle_seen(mug, &cloud);
             for _ in 0..4 {
                 let about = pose_about_a_hook(mug, rack, &mut rng);
                 let truth = true_depth(&judge, &about, rack_judge);
                 let flagged = model.overlaps(&about, rack, 0.0005);
+                let flagged_per_point = model_per_point.overlaps(&about, rack, 0.0005);
                 new.add(truth, flagged);
+                per_point.add(truth, flagged_per_point);
+                if seen {
+                    new_seen.add(truth, flagged);
+                    per_point_seen.add(truth, flagged_per_point);
+                }
                 old.add(truth, dilated_points_overlap(&cloud, 0.003, &about, rack, 0.0005));
             }
         }
@@ -145,7 +164,10 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
         format!("{mugs} held-out mugs × 5 racks × 4 poses, one view + 1 mm noise + 1 % flying pixels"),
         "| model | deeper than 1 mm: flagged | clear by ≥ 1 mm: kept free | within 1 mm of contact |".into(),
         "|---|---|---|---|".into(),
-        new.row("completed (body of revolution + mirrored handle)"),
+        new.row("completed (body of revolution + mirrored handle, one fitted centreline)"),
+        per_point.row("completed, per-point centreline estimates (previous)"),
+        new_seen.row("one fitted centreline, views showing the handle"),
+        per_point_seen.row("per-point centreline estimates, views showing the handle"),
         old.row("observed points dilated by 3 mm (previous)"),
     ]
     .join("\n");
@@ -155,12 +177,13 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
         new.deep.1 >= 50 && new.free.1 >= 50,
         "too few poses of a kind: {new:?}"
     );
-    // Issue #14 asks for 99 % / 95 %; this model reaches 80 % / 90 % here
-    // (most misses are views that do not show the handle at all). Measured
-    // once on 1 384 poses (two views per mug and rack, 8 poses each), the
-    // round, smoothed tube flags 84.4 % against 85.3 % for the square slab
-    // about unsmoothed centres, and keeps 91.6 % free against 83.4 %.
-    // The bounds below hold what it reaches, so a regression fails.
+    // Issue #14 asks for 99 % / 95 %; this model reaches 84 % / 91 % here
+    // (most misses are views that do not show the handle at all; on the views
+    // that do, 89 % / 89 %). Measured once on 4 views per mug and rack (the
+    // views that show the handle: 413 deep and 1 117 free poses), the fitted
+    // centreline missed 38 deep poses and raised 80 false alarms where the
+    // per-point centres missed 48 and raised 126. The bounds below hold what
+    // it reaches, so a regression fails.
     assert!(rate(new.deep) >= 0.78, "{table}");
     assert!(rate(new.deep) >= rate(old.deep) + 0.1, "{table}");
     assert!(rate(new.free) >= 0.86, "{table}");
@@ -174,7 +197,6 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
 /// sits at `pose`, E = the given frame in the true one).
 #[test]
 fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
-    use lhgd_engine::completion::CompletedMug;
     use lhgd_engine::estimate::estimate_mug_pose;
     let lib = AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap();
     let racks: Vec<(&Rack, MeshSolid)> = lib.racks.iter().map(|r| (r, MeshSolid::of_rack(r))).collect();

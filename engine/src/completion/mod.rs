@@ -21,9 +21,12 @@
 //!   that faces the camera or where the other points of the tube lie (inward,
 //!   toward the opening, when they give no side: a front view sees the loop's
 //!   outer face), then smoothed across the loop by its neighbours' median; the
-//!   footprint is the union of disks of radius ρ around those centreline
-//!   points, and a point at height y lies in the tube when its projection is
-//!   within √(ρ² − y²) of one.
+//!   per-point centres start [`loop_fit`], which fits one smooth centreline
+//!   and ρ to all the points at once (each per-point centre scatters by
+//!   millimetres; the fit averages over hundreds of points); the footprint
+//!   is the union of disks of radius ρ around the centreline's samples, and
+//!   a point at height y lies in the tube when its projection is within
+//!   √(ρ² − y²) of one.
 //!
 //! The frame it is given is never exact (estimated from the same cloud, or
 //! measured by the user's perception), so the body's axis is first refitted
@@ -43,6 +46,7 @@ use std::collections::HashMap;
 
 use crate::geometry::{Pose, Real, Vec3};
 
+mod loop_fit;
 mod refit;
 
 /// Height bins of the body profile (m).
@@ -344,16 +348,23 @@ impl CompletedMug {
     /// The model is built about a body axis refitted from the points
     /// ([`refit`]): the given frame only has to be near the mug's.
     pub fn from_cloud(cloud: &[Vec3], margin: Real) -> Option<CompletedMug> {
-        Self::build(cloud, margin, true)
+        Self::build(cloud, margin, true, true)
     }
 
     /// [`Self::from_cloud`] trusting the given frame exactly (no refit): what
     /// the refit is measured against.
     pub fn from_cloud_in_given_frame(cloud: &[Vec3], margin: Real) -> Option<CompletedMug> {
-        Self::build(cloud, margin, false)
+        Self::build(cloud, margin, false, true)
     }
 
-    fn build(cloud: &[Vec3], margin: Real, refit: bool) -> Option<CompletedMug> {
+    /// [`Self::from_cloud`] with the handle's centreline made of the
+    /// per-point estimates alone, not the one curve fitted to them
+    /// ([`loop_fit`]): the model the fit is measured against.
+    pub fn from_cloud_per_point_centreline(cloud: &[Vec3], margin: Real) -> Option<CompletedMug> {
+        Self::build(cloud, margin, true, false)
+    }
+
+    fn build(cloud: &[Vec3], margin: Real, refit: bool, fit_loop: bool) -> Option<CompletedMug> {
         let keep = supported(cloud);
         let pts: Vec<Vec3> = cloud
             .iter()
@@ -463,7 +474,14 @@ impl CompletedMug {
             })
             .collect();
         let view = view_direction(&body, &body_radius, rim);
-        let handle = Self::handle_slab(&handle_pts, view, margin);
+        let standoff: Vec<Real> = handle_pts
+            .iter()
+            .map(|p| p.x.hypot(p.y) - body_radius(p.z))
+            .collect();
+        // The loop runs around the wall's point at the handle's mid-height.
+        let mut zs: Vec<Real> = handle_pts.iter().map(|p| p.z).collect();
+        let pivot = quantile(&mut zs, 0.5).map(|z| (body_radius(z), z));
+        let handle = Self::handle_slab(&handle_pts, &standoff, view, margin, pivot.filter(|_| fit_loop));
         let r_max = radius.iter().copied().fold(0.0, Real::max);
         let mut lo = Vec3::new(-r_max, -r_max, -margin);
         let mut hi = Vec3::new(r_max, r_max, rim + margin);
@@ -488,11 +506,29 @@ impl CompletedMug {
         })
     }
 
-    fn handle_slab(points: &[Vec3], view: Option<Vec3>, margin: Real) -> Option<HandleSlab> {
+    fn handle_slab(
+        points: &[Vec3],
+        standoff: &[Real],
+        view: Option<Vec3>,
+        margin: Real,
+        loop_pivot: Option<(Real, Real)>,
+    ) -> Option<HandleSlab> {
         if points.len() < 3 {
             return None;
         }
-        let mut ys: Vec<Real> = points.iter().map(|p| p.y.abs()).collect();
+        // The tube's radius from the outer half of the handle only: near the
+        // attachments, points of the body (its radius is an estimate too)
+        // stand a little out of it at any |y| and would widen the tube.
+        let far = quantile(&mut standoff.to_vec(), 0.95).unwrap_or(0.0) * 0.5;
+        let mut ys: Vec<Real> = points
+            .iter()
+            .zip(standoff)
+            .filter(|(_, s)| **s >= far)
+            .map(|(p, _)| p.y.abs())
+            .collect();
+        if ys.len() < 3 {
+            ys = points.iter().map(|p| p.y.abs()).collect();
+        }
         let rho = quantile(&mut ys, TUBE_QUANTILE)?.clamp(RHO_RANGE.0, RHO_RANGE.1);
         let proj: Vec<(Real, Real)> = points.iter().map(|p| (p.x, p.z)).collect();
         let n = proj.len() as Real;
@@ -550,6 +586,13 @@ impl CompletedMug {
             })
             .collect();
         let centres = smooth_along_the_loop(&hoods, &centres);
+        // One curve through all the points where they pin one; else the
+        // per-point centres.
+        let fitted = loop_pivot.and_then(|pivot| loop_fit::fit(points, &centres, rho, RHO_RANGE, pivot));
+        let (centres, rho) = match fitted {
+            Some(fit) => (fit.centres, fit.rho),
+            None => (centres, rho),
+        };
         let r = rho + margin;
         let (mut x0, mut z0, mut x1, mut z1) = (
             Real::INFINITY,
@@ -665,6 +708,12 @@ impl CompletedMug {
             h.half_width - (c.y.abs() - r) > floor
                 && h.max_depth_in((c.x - r, c.x + r), (c.z - r, c.z + r)) > floor
         })
+    }
+
+    /// [`Self::depth`] in the body and in the handle, apart (mug frame):
+    /// which part of the model a contact is with.
+    pub fn depth_by_part(&self, p: Vec3) -> (Real, Real) {
+        self.depth_by_part_local(self.to_local.transform_point(p))
     }
 
     /// [`Self::depth_local`] in the body and in the handle, apart.

@@ -14,14 +14,18 @@
 //! shows about a quarter of the wall, which pins the axis only loosely, and
 //! the prior keeps an ill-posed fit where the frame put it. A fit that lands
 //! farther than [`MAX_OFFSET`] / [`MAX_TILT_DEG`] from the given frame is
-//! discarded.
+//! discarded, and so is one that does not explain the wall better than the
+//! given axis by more than chance allows (the Bayesian information criterion
+//! of its four extra parameters): fitted to a quarter of a noisy wall, it
+//! leaned a few degrees toward the noise, and at the handle's height a
+//! degree moves the loop's plane by a millimetre or more.
 //!
 //! Measured in `lab/tests/completion.rs` (held-out mugs, one view): with a
-//! frame 5°/5 mm off, the refit keeps about 61 % of truly free poses free
-//! instead of 39 %, at a cost of about two points on an exact frame (in the
-//! paired evaluation of EVAL.md's commentary: +13 points of success with a
-//! 5°/5 mm frame, −5 with an exact one; `GdcParams::unknown_mug_refit_axis`
-//! turns it off). The
+//! frame 5°/5 mm off, the refit keeps about 76 % of truly free poses free
+//! instead of 48 %; with an exact frame, since the information criterion, it
+//! costs about two points of flagged deep poses and nothing of free ones
+//! (before it, two to five points of success in the paired evaluation;
+//! `GdcParams::unknown_mug_refit_axis` turns it off). The
 //! handle plane's azimuth is *not* refitted: the slope of the handle points'
 //! y over x, tried, kept only 72 % of free poses free on exact frames (84 %
 //! without) — one face of a tube seen at an angle is no unbiased sample of
@@ -140,6 +144,55 @@ fn fit_line(zr: &[(f64, f64)]) -> (f64, f64) {
     (mr - b * mz, b)
 }
 
+/// Whether the refitted axis `t` explains the wall's points better than the
+/// given axis does by more than its four extra parameters can by chance (the
+/// Bayesian information criterion, 4·ln n, on the squared residuals in units
+/// of [`WALL_NOISE`]): a quarter of a wall seen with 1 mm noise lets a fit
+/// lean a few degrees toward the noise, and an exact frame must not move.
+/// Both are judged on the same points (those within [`WALL_BAND`] of either),
+/// the given axis with its own best profile.
+fn moving_explains_the_wall(pts: &[[f64; 3]], t: &Params) -> bool {
+    // The given axis' best profile: linear least squares of r in h, h².
+    let fixed = |profile: [f64; 3]| -> Params { [0.0, 0.0, 0.0, 0.0, profile[0], profile[1], profile[2]] };
+    let profile_of = |points: &[[f64; 3]]| -> Option<[f64; 3]> {
+        let mut a = nalgebra::Matrix3::<f64>::zeros();
+        let mut b = nalgebra::Vector3::<f64>::zeros();
+        for p in points {
+            let (h, r) = (p[2], p[0].hypot(p[1]));
+            let row = nalgebra::Vector3::new(1.0, h, h * h);
+            a += row * row.transpose();
+            b += row * r;
+        }
+        let x = (a + nalgebra::Matrix3::identity() * 1e-12).cholesky()?.solve(&b);
+        Some([x[0], x[1], x[2]])
+    };
+    let near_refit: Vec<[f64; 3]> = pts
+        .iter()
+        .copied()
+        .filter(|&p| wall_residual(t, p).abs() < WALL_BAND)
+        .collect();
+    let Some(given) = profile_of(&near_refit).map(fixed) else {
+        return true;
+    };
+    let judged: Vec<[f64; 3]> = pts
+        .iter()
+        .copied()
+        .filter(|&p| wall_residual(t, p).abs() < WALL_BAND || wall_residual(&given, p).abs() < WALL_BAND)
+        .collect();
+    let Some(given) = profile_of(&judged).map(fixed) else {
+        return true;
+    };
+    // Residuals capped at the band: a point the other axis explains and this
+    // one does not counts as one band's miss, not more.
+    let cost = |t: &Params| -> f64 {
+        judged
+            .iter()
+            .map(|&p| (wall_residual(t, p).abs().min(WALL_BAND) / WALL_NOISE).powi(2))
+            .sum()
+    };
+    cost(&given) - cost(t) > 4.0 * (judged.len().max(2) as f64).ln()
+}
+
 /// The refitted body-axis frame in the given frame (identity when the wall
 /// shows too little, or the fit would move it implausibly far). `wall`:
 /// points outside the handle's sector and above the bottom.
@@ -184,6 +237,9 @@ pub(super) fn body_axis(wall: &[Vec3]) -> Pose {
     if tilt > MAX_TILT_DEG || offset > MAX_OFFSET {
         return Pose::IDENTITY;
     }
+    if !moving_explains_the_wall(&pts, &t) {
+        return Pose::IDENTITY;
+    }
 
     let u = axis_dir(&t);
     let dir = Vec3::new(u[0] as Real, u[1] as Real, u[2] as Real);
@@ -219,6 +275,37 @@ mod tests {
         let f = body_axis(&quarter_wall(Vec3::ZERO, Vec3::Z));
         assert!(f.translation.length() < 1e-4, "{f:?}");
         assert!(geodesic_deg(f.rotation, Rot::IDENTITY) < 0.1, "{f:?}");
+    }
+
+    /// [`quarter_wall`] with 1 mm of Gaussian noise along the radius.
+    fn noisy(wall: Vec<Vec3>, seed: u64) -> Vec<Vec3> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.001).unwrap();
+        wall.into_iter()
+            .map(|p| {
+                let radial = Vec3::new(p.x, p.y, 0.0).normalize();
+                p + radial * noise.sample(&mut rng)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_exact_frame_seen_with_noise_is_not_moved_toward_the_noise() {
+        for seed in 0..8 {
+            let f = body_axis(&noisy(quarter_wall(Vec3::ZERO, Vec3::Z), seed));
+            assert_eq!(f, Pose::IDENTITY, "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn a_tilted_and_shifted_axis_is_found_through_the_noise() {
+        let dir = so3_exp(Vec3::new(0.05, -0.06, 0.0)) * Vec3::Z;
+        let o = Vec3::new(0.004, -0.003, 0.0);
+        let f = body_axis(&noisy(quarter_wall(o, dir), 1));
+        let found = f.rotation * Vec3::Z;
+        assert!(found.angle_between(dir).to_degrees() < 2.0, "{found} vs {dir}");
     }
 
     #[test]
