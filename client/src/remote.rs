@@ -149,6 +149,13 @@ impl ZenohLink {
         start: Instant,
     ) -> Result<GoalResponse, ClientError> {
         let deadline = start + self.timeout;
+        // Zenoh's own query timeout has our length: a query that ends (or
+        // answers with an error) this close to our deadline timed out.
+        let timed_out = || Instant::now() + Duration::from_millis(5) >= deadline;
+        let timeout = || ClientError::Timeout {
+            request_id,
+            after: self.timeout,
+        };
         loop {
             match pending.recv_deadline(deadline) {
                 Ok(Some(reply)) => match reply.result() {
@@ -163,14 +170,9 @@ impl ZenohLink {
                             return Ok(response);
                         }
                     }
-                    // Zenoh ends a query that outlived its timeout (the
-                    // same length as ours) with an error reply of its own.
-                    Err(_) if Instant::now() + Duration::from_millis(5) >= deadline => {
-                        return Err(ClientError::Timeout {
-                            request_id,
-                            after: self.timeout,
-                        });
-                    }
+                    // Zenoh ends a query that outlived its timeout with an
+                    // error reply of its own.
+                    Err(_) if timed_out() => return Err(timeout()),
                     Err(e) => {
                         return Err(ClientError::Transport {
                             what: "the gateway's reply",
@@ -180,20 +182,10 @@ impl ZenohLink {
                         });
                     }
                 },
-                Ok(None) => {
-                    return Err(ClientError::Timeout {
-                        request_id,
-                        after: self.timeout,
-                    });
-                }
+                Ok(None) => return Err(timeout()),
                 // The query ended without our answer: Zenoh's own timeout
-                // (the same length as ours) or nobody serves the key.
-                Err(_) if Instant::now() + Duration::from_millis(5) >= deadline => {
-                    return Err(ClientError::Timeout {
-                        request_id,
-                        after: self.timeout,
-                    });
-                }
+                // or nobody serves the key.
+                Err(_) if timed_out() => return Err(timeout()),
                 Err(_) => {
                     return Err(ClientError::GatewayGone {
                         key: self.endpoint.key.clone(),

@@ -122,17 +122,17 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
     // The same two completed models on the views that show the handle.
     let (mut new_seen, mut per_point_seen) = (Counts::default(), Counts::default());
     let mut mugs = 0;
+    // `LHGD_COMPLETION_VIEWS` views per (mug, rack) for a longer study (default 1).
+    let views: usize = std::env::var("LHGD_COMPLETION_VIEWS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
     for mug in lib
         .split(MugSplit::Unseen)
         .chain(lib.split(MugSplit::OutOfFamily))
     {
         mugs += 1;
         let judge = MeshSolid::of_mug(mug);
-        // `LHGD_COMPLETION_VIEWS` views per (mug, rack) for a longer study (default 1).
-        let views: usize = std::env::var("LHGD_COMPLETION_VIEWS")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(1);
         for (rack, rack_judge) in racks.iter().flat_map(|r| std::iter::repeat_n(r, views)) {
             // A fresh view per (mug, rack): the camera is anywhere around the mug.
             let cloud: Vec<Vec3> = observe(mug, &Pose::IDENTITY, &opts, &mut rng)

@@ -212,23 +212,25 @@ pub(super) fn fit(
         let res = residuals(&ctrl, rho);
         let mut jtj = DMatrix::<f64>::zeros(np, np);
         let mut jtr = DVector::<f64>::zeros(np);
-        let mut row = vec![0.0f64; np];
         for &(t, e, dir, s) in &res {
             let w = if e.abs() <= HUBER { 1.0 } else { HUBER / e.abs() };
-            row.iter_mut().for_each(|v| *v = 0.0);
-            let (first, bw) = basis(t);
             // e = |q − C(t)|⊕y − ρ: moving a control point by δ moves C by
             // B·δ and e by −s·B·(dir·δ) (the foot stays put to first order).
+            // A row's non-zeros: the 4 weighed control points' two
+            // coordinates, and ρ.
+            let (first, bw) = basis(t);
+            let mut idx = [2 * m; 9];
+            let mut val = [-1.0f64; 9];
             for (k, bk) in bw.iter().enumerate() {
-                row[2 * (first + k)] = -s * bk * dir[0];
-                row[2 * (first + k) + 1] = -s * bk * dir[1];
+                idx[2 * k] = 2 * (first + k);
+                idx[2 * k + 1] = 2 * (first + k) + 1;
+                val[2 * k] = -s * bk * dir[0];
+                val[2 * k + 1] = -s * bk * dir[1];
             }
-            row[2 * m] = -1.0;
-            let nz: Vec<usize> = (0..np).filter(|&a| row[a] != 0.0).collect();
-            for &a in &nz {
-                jtr[a] += w * row[a] * e;
-                for &b in &nz {
-                    jtj[(a, b)] += w * row[a] * row[b];
+            for (&a, &va) in idx.iter().zip(&val) {
+                jtr[a] += w * va * e;
+                for (&b, &vb) in idx.iter().zip(&val) {
+                    jtj[(a, b)] += w * va * vb;
                 }
             }
         }

@@ -710,12 +710,6 @@ impl CompletedMug {
         })
     }
 
-    /// [`Self::depth`] in the body and in the handle, apart (mug frame):
-    /// which part of the model a contact is with.
-    pub fn depth_by_part(&self, p: Vec3) -> (Real, Real) {
-        self.depth_by_part_local(self.to_local.transform_point(p))
-    }
-
     /// [`Self::depth_local`] in the body and in the handle, apart.
     fn depth_by_part_local(&self, p: Vec3) -> (Real, Real) {
         if p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
