@@ -243,6 +243,11 @@ fn main() {
                     t.gdc_us,
                     t.batch_size
                 );
+                if !a.handle_seen {
+                    println!(
+                        "  the cloud shows no handle: the goals may miss it; send a view that shows the handle"
+                    );
+                }
                 for (rank, c) in a.candidates.iter().take(3).enumerate() {
                     let g = c.goal;
                     println!(

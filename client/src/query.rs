@@ -133,6 +133,10 @@ pub struct GoalAnswer {
     pub candidates: Vec<Candidate>,
     /// The hook the instruction chose (index, label), `None` for "any".
     pub hook: Option<(u8, String)>,
+    /// False when the mug was sent without a mesh and its cloud shows no
+    /// handle: the `overlap` flags cannot speak for the handle, and a goal
+    /// may miss it — send a view that shows the handle.
+    pub handle_seen: bool,
     /// Per-stage timings inside the daemon (µs).
     pub timings: WireTimings,
     /// Send to answer, measured by the client (µs).
@@ -156,6 +160,7 @@ impl GoalAnswer {
                 })
                 .collect(),
             hook: (r.hook != lhgd_shared::wire::ANY_HOOK).then(|| (r.hook, r.hook_label().to_string())),
+            handle_seen: r.timings.answer_flags & lhgd_shared::wire::answer_flags::HANDLE_NOT_SEEN == 0,
             timings: r.timings,
             round_trip_us,
         }
@@ -227,5 +232,16 @@ mod tests {
         let mut q = good();
         q.instruction = Instruction::Embedding(vec![0.0; 500]);
         assert_eq!(status(q), Status::BadEmbedding);
+    }
+
+    #[test]
+    fn an_answer_says_when_the_cloud_showed_no_handle() {
+        let mut r = GoalResponse::new(7, lhgd_shared::Status::Ok, "");
+        assert!(GoalAnswer::from_wire(&r, 0).handle_seen);
+        r.timings.answer_flags = lhgd_shared::wire::answer_flags::HANDLE_NOT_SEEN;
+        assert!(!GoalAnswer::from_wire(&r, 0).handle_seen);
+        // Bits this client does not know are ignored.
+        r.timings.answer_flags = 1 << 7;
+        assert!(GoalAnswer::from_wire(&r, 0).handle_seen);
     }
 }

@@ -110,6 +110,9 @@ pub fn answer_response(request_id: u64, a: &GoalAnswer, hooks: &[String]) -> Goa
     r.timings.encode_us = us(t.encode_us);
     r.timings.diffusion_us = us(t.diffusion_us);
     r.timings.gdc_us = us(t.gdc_us);
+    if !a.handle_seen {
+        r.timings.answer_flags |= lhgd_shared::wire::answer_flags::HANDLE_NOT_SEEN;
+    }
     r
 }
 
@@ -187,6 +190,7 @@ mod tests {
                 })
                 .collect(),
             hook: Some("lower".into()),
+            handle_seen: true,
             timings: Timings {
                 diffusion_us: 1234,
                 ..Timings::default()
@@ -201,5 +205,18 @@ mod tests {
         assert_eq!(r.hook, 1);
         assert_eq!(r.hook_label(), "lower");
         assert_eq!(r.timings.diffusion_us, 1234);
+        assert_eq!(r.timings.answer_flags, 0);
+        let hidden = answer_response(
+            9,
+            &GoalAnswer {
+                handle_seen: false,
+                ..a
+            },
+            &[],
+        );
+        assert_eq!(
+            hidden.timings.answer_flags,
+            lhgd_shared::wire::answer_flags::HANDLE_NOT_SEEN
+        );
     }
 }

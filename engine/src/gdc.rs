@@ -120,14 +120,19 @@ impl MugModel {
         Some(Self::of_completed(CompletedMug::from_cloud(cloud, margin)?))
     }
 
-    /// [`Self::completed`] per the GDC settings (margin, axis refit).
-    pub fn completed_with(cloud: &[Vec3], params: &GdcParams) -> Option<MugModel> {
+    /// An unknown mug from its cloud in the mug frame, as GDC's `params` say
+    /// (margin; refit of the body axis, or the given frame trusted), expressed in the frame the completion built it in
+    /// ([`CompletedMug::rebased`]), and that frame as a pose in the cloud's
+    /// frame (the identity when the frame is trusted). `None` when too few
+    /// points survive outlier rejection.
+    pub fn completed_in_own_frame(cloud: &[Vec3], params: &GdcParams) -> Option<(Pose, MugModel)> {
         let mug = if params.unknown_mug_refit_axis {
             CompletedMug::from_cloud(cloud, params.unknown_mug_margin)
         } else {
             CompletedMug::from_cloud_in_given_frame(cloud, params.unknown_mug_margin)
         };
-        Some(Self::of_completed(mug?))
+        let (frame, mug) = mug?.rebased();
+        Some((frame, Self::of_completed(mug)))
     }
 
     /// GDC's model of an already completed unknown mug.

@@ -120,6 +120,10 @@ pub struct GoalAnswer {
     pub candidates: Vec<Candidate>,
     /// The grounded hook, `None` for "any hook".
     pub hook: Option<String>,
+    /// False when the mug is unknown and its cloud shows no handle
+    /// ([`crate::completion::CompletedMug::handle_seen`]): the overlap
+    /// flags then cannot speak for the handle, and a goal may miss it.
+    pub handle_seen: bool,
     pub timings: Timings,
 }
 
@@ -287,7 +291,13 @@ pub struct Pipeline {
 struct Valid {
     rack: usize,
     mug_pose: Pose,
+    /// The frame the network and GDC work in, as a pose in `mug_pose`'s
+    /// frame: an unknown mug's completion frame, else the identity.
+    frame: Pose,
+    /// The cloud in `frame`.
     local: Vec<Vec3>,
+    /// An unknown mug's completed model, in `frame`.
+    completed: Option<MugModel>,
     label: String,
     hook: Option<String>,
 }
@@ -488,10 +498,49 @@ impl Pipeline {
             }
         };
         let inv = inverse(&mug_pose);
+        let local: Vec<Vec3> = q.cloud.iter().map(|&p| inv.transform_point(p)).collect();
+        // An unknown mug is completed before the network: the completion's
+        // frame (the body axis refitted to the wall) is a better mug frame
+        // than one given or estimated off the axis, and the network, trained
+        // on exact frames, reads the cloud in it. Goals are reported in the
+        // query's frame again (`finish`), so ΔT is what it would be.
+        if q.known_mug.is_some() {
+            return Ok(Valid {
+                rack,
+                mug_pose,
+                frame: Pose::IDENTITY,
+                local,
+                completed: None,
+                label: g.label,
+                hook: g.hook,
+            });
+        }
+        // A panic here is a bug; it answers this query `Internal` and no other.
+        let (frame, completed) = catch_unwind(AssertUnwindSafe(|| {
+            MugModel::completed_in_own_frame(&local, &self.config.gdc)
+        }))
+        .map_err(|panic| {
+            PlanError::Internal(format!(
+                "panic in this request's mug completion: {}",
+                panic_message(panic.as_ref())
+            ))
+        })?
+        .ok_or(Unplannable::TooSparse {
+            points: local.len(),
+            min_neighbours: crate::completion::MIN_NEIGHBOURS,
+            radius_mm: crate::completion::NEIGHBOUR_RADIUS * 1e3,
+        })?;
+        let local = if frame == Pose::IDENTITY {
+            local
+        } else {
+            local.iter().map(|&p| frame.inverse_transform_point(p)).collect()
+        };
         Ok(Valid {
             rack,
             mug_pose,
-            local: q.cloud.iter().map(|&p| inv.transform_point(p)).collect(),
+            frame,
+            local,
+            completed: Some(completed),
             label: g.label,
             hook: g.hook,
         })
@@ -611,24 +660,14 @@ impl Pipeline {
             .assets
             .rack(&self.racks[v.rack])
             .map_err(|e| PlanError::Internal(e.to_string()))?;
-        let completed;
         let known = q.known_mug.as_ref().and_then(|id| {
             let cell = self.known.get(id)?;
             let mug = self.assets.mug(id).ok()?;
             Some(cell.get_or_init(|| MugModel::known(mug)))
         });
-        let model = match known {
-            Some(m) => m,
-            None => {
-                completed =
-                    MugModel::completed_with(&v.local, &self.config.gdc).ok_or(Unplannable::TooSparse {
-                        points: v.local.len(),
-                        min_neighbours: crate::completion::MIN_NEIGHBOURS,
-                        radius_mm: crate::completion::NEIGHBOUR_RADIUS * 1e3,
-                    })?;
-                &completed
-            }
-        };
+        let model = known.or(v.completed.as_ref()).ok_or_else(|| {
+            PlanError::Internal("a validated query has neither a known nor a completed mug".into())
+        })?;
         let down = q.rack_pose.rotation.inverse() * -Vec3::Z;
         let scored: Vec<Scored> = if q.skip_gdc {
             score_only(model, poses, rack, down, &self.config.gdc)
@@ -644,8 +683,12 @@ impl Pipeline {
         // The handle's location in the mug frame decides which hook a pose uses.
         let handle = self.handle_point(q, &v.local);
         let mut candidates = Vec::with_capacity(scored.len());
+        // The candidates are poses of `frame`; the answer's goal is that of
+        // the mug frame the query gave (or was estimated), as WIRE.md says.
+        let from_frame = (v.frame != Pose::IDENTITY).then(|| inverse(&v.frame));
         for s in &scored {
             let goal = compose(&q.rack_pose, &s.pose);
+            let goal = from_frame.map_or(goal, |f| compose(&goal, &f));
             let delta = compose(&goal, &to_mug);
             let finite = |p: &Pose| p.translation.is_finite() && p.rotation.is_finite();
             if !(finite(&goal) && finite(&delta) && s.c_gdc.is_finite()) {
@@ -676,9 +719,14 @@ impl Pipeline {
                 hook,
             });
         }
+        let handle_seen = match model {
+            MugModel::Known { .. } => true,
+            MugModel::Completed { mug, .. } => mug.handle_seen(),
+        };
         Ok(GoalAnswer {
             candidates,
             hook: v.hook.clone(),
+            handle_seen,
             timings: Timings::default(),
         })
     }

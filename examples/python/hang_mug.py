@@ -30,6 +30,7 @@ FLAG_MUG_POSE_KNOWN = 1 << 0
 FLAG_KNOWN_MUG = 1 << 1
 FLAG_SKIP_GDC = 1 << 2
 FLAG_EMBEDDING = 1 << 3
+ANSWER_HANDLE_NOT_SEEN = 1 << 0  # WireTimings.answer_flags
 
 STATUS = [
     "Ok", "VersionMismatch", "TooLarge", "TooFewPoints", "NonFinite", "NotUnitQuaternion",
@@ -90,7 +91,7 @@ class WireCandidate(ctypes.Structure):
 class WireTimings(ctypes.Structure):
     _fields_ = [(name, ctypes.c_uint32) for name in (
         "queue_us", "validate_us", "encode_us", "diffusion_us", "gdc_us", "total_us",
-        "batch_size", "reserved")]
+        "batch_size", "answer_flags")]
 
 
 class GoalResponse(ctypes.Structure):
@@ -263,6 +264,8 @@ def main() -> None:
         t = r.timings
         print(f"cycle {cycle}: {r.count} candidates, hook {label}, round trip {rtt_ms:.1f} ms "
               f"(diffusion {t.diffusion_us} µs, GDC {t.gdc_us} µs, batch of {t.batch_size})")
+        if t.answer_flags & ANSWER_HANDLE_NOT_SEEN:
+            print("  the cloud shows no handle: the goals may miss it; send a view that shows the handle")
         for rank in range(min(3, r.count)):
             c = r.candidates[rank]
             g = list(c.goal)

@@ -146,7 +146,7 @@ pub fn encode_response(response: &GoalResponse) -> Vec<u8> {
         t.gdc_us,
         t.total_us,
         t.batch_size,
-        t.reserved,
+        t.answer_flags,
     ] {
         w.u32(v);
     }
@@ -192,7 +192,7 @@ pub fn decode_response(frame: &[u8]) -> Result<GoalResponse, WireError> {
         gdc_us: r.u32(),
         total_us: r.u32(),
         batch_size: r.u32(),
-        reserved: r.u32(),
+        answer_flags: r.u32(),
     };
     out.message = r.array();
     out.hook_label = r.array();

@@ -44,6 +44,15 @@ pub mod flags {
     pub const ALL: u16 = MUG_POSE_KNOWN | KNOWN_MUG | SKIP_GDC | EMBEDDING;
 }
 
+/// Bits of an answer's [`WireTimings::answer_flags`] (all 0 in an error
+/// response). A client that meets a bit it does not know ignores it.
+pub mod answer_flags {
+    /// The mug was unknown (no mesh) and its cloud shows no handle: the
+    /// candidates' `overlap` flags cannot speak for the handle, and a goal
+    /// may miss it. Send a view that shows the handle.
+    pub const HANDLE_NOT_SEEN: u32 = 1 << 0;
+}
+
 /// iceoryx2 user header of a request; the payload is `[Point]`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("lhgd::RequestHeader")]
@@ -160,7 +169,9 @@ pub struct WireTimings {
     pub total_us: u32,
     /// Requests in the batch this one ran in.
     pub batch_size: u32,
-    pub reserved: u32,
+    /// Not a timing: what the daemon knows about its answer ([`answer_flags`]).
+    /// Version 1 daemons before it wrote 0 here (`reserved`).
+    pub answer_flags: u32,
 }
 
 /// The answer to one request.

@@ -178,3 +178,69 @@ fn gdc_leaves_no_overlapping_candidate_that_it_could_free() {
     assert!(free(&fixed) >= free(&raw), "correction never adds overlaps");
     assert!(raw.candidates.iter().all(|c| c.iterations == 0));
 }
+
+#[test]
+fn an_unknown_mug_is_planned_in_its_refitted_frame_and_answered_in_the_given_one() {
+    let p = pipeline();
+    let mut q = query(
+        &p,
+        "mug_unseen_002",
+        "place the mug on the higher rack",
+        false,
+        11,
+    );
+    // The given frame 4 mm off the mug's axis, as a user's perception may be:
+    // the completion refits the axis, and the network and GDC work about it.
+    let given = q.mug_pose.unwrap();
+    let off = pose(
+        given.rotation,
+        given.transform_point(Vec3::new(0.004, -0.003, 0.0)),
+    );
+    q.mug_pose = Some(off);
+    let local: Vec<Vec3> = q.cloud.iter().map(|x| off.inverse_transform_point(*x)).collect();
+    let completed = lhgd_engine::completion::CompletedMug::from_cloud(&local, 0.001).unwrap();
+    assert_ne!(completed.to_local(), Pose::IDENTITY, "the axis is refitted");
+    let a = p.plan(std::slice::from_ref(&q)).remove(0).unwrap();
+    assert!(a.handle_seen, "a whole cloud shows the handle");
+    // Goals are poses of the frame the query gave: ΔT ∘ given = goal.
+    let to_mug = inverse(&off);
+    for c in &a.candidates {
+        for x in q.cloud.iter().step_by(97) {
+            let via_goal = c.goal.transform_point(to_mug.transform_point(*x));
+            assert!(c.delta.transform_point(*x).distance(via_goal) < 1e-4);
+        }
+    }
+    // The same request planned twice: the same answer, bit for bit.
+    assert_eq!(
+        p.plan(std::slice::from_ref(&q)).remove(0).unwrap().candidates,
+        a.candidates
+    );
+}
+
+#[test]
+fn a_cloud_that_hides_the_handle_is_answered_with_handle_not_seen() {
+    let p = pipeline();
+    let mug = p.assets.mug("mug_unseen_003").unwrap();
+    let mut q = query(
+        &p,
+        "mug_unseen_003",
+        "place the mug on the higher rack",
+        false,
+        12,
+    );
+    // Keep the body's points only (mug frame: the handle stands out toward +x).
+    let mug_pose = q.mug_pose.unwrap();
+    let to_mug = inverse(&mug_pose);
+    let params = mug.meta.params.as_ref().expect("a generated mug");
+    let wall = params.radius.max(params.top_radius());
+    q.cloud.retain(|x| {
+        let m = to_mug.transform_point(*x);
+        m.x.hypot(m.y) < wall + 0.001
+    });
+    assert!(q.cloud.len() > 500, "{} body points", q.cloud.len());
+    let a = p.plan(std::slice::from_ref(&q)).remove(0).unwrap();
+    assert!(!a.handle_seen, "no point of the handle was sent");
+    // A known mug's mesh always shows its handle.
+    q.known_mug = Some("mug_unseen_003".into());
+    assert!(p.plan(&[q]).remove(0).unwrap().handle_seen);
+}

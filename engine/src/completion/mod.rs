@@ -49,6 +49,10 @@ use crate::geometry::{Pose, Real, Vec3};
 mod loop_fit;
 mod refit;
 
+/// Fewest handle points for the handle to count as seen
+/// ([`CompletedMug::handle_seen`]); the evaluation's truth (`judge::handle_seen`)
+/// asks as many points on the handle's free tube.
+pub const HANDLE_SEEN_POINTS: usize = 10;
 /// Height bins of the body profile (m).
 const BIN: Real = 0.004;
 /// Footprint grid of the handle (m).
@@ -650,6 +654,16 @@ impl CompletedMug {
         })
     }
 
+    /// The frame the model was built in (the body axis refitted to the
+    /// wall) as a pose in the given mug frame, and the model re-expressed in
+    /// that frame ([`Self::to_local`] becomes the identity): a point's depth
+    /// is unchanged, asked in the new frame.
+    pub fn rebased(mut self) -> (Pose, CompletedMug) {
+        let frame = self.to_local.inverse();
+        self.to_local = Pose::IDENTITY;
+        (frame, self)
+    }
+
     /// Bounds `(min, max)` of the model in its refitted frame
     /// ([`Self::to_local`]).
     pub fn local_bounds(&self) -> (Vec3, Vec3) {
@@ -670,6 +684,14 @@ impl CompletedMug {
     /// Whether a handle was seen (and so is modelled).
     pub fn has_handle(&self) -> bool {
         self.handle.is_some()
+    }
+
+    /// Whether the cloud shows the handle: a modelled handle of at least
+    /// [`HANDLE_SEEN_POINTS`] points (a few noisy body points standing out
+    /// of the wall make a slab, not a seen handle). The answer tells the
+    /// user when not: a view from behind the mug cannot be completed.
+    pub fn handle_seen(&self) -> bool {
+        self.handle.is_some() && self.handle_points >= HANDLE_SEEN_POINTS
     }
 
     /// How deep a mug-frame point lies inside the completed mug (m, ≤ 0 outside).
@@ -791,6 +813,30 @@ mod tests {
         assert!(off < 0.0015, "refitted origin {moved}, expected {shift}");
         let trusted = CompletedMug::from_cloud_in_given_frame(&cloud, 0.0).unwrap();
         assert_eq!(trusted.to_local(), Pose::IDENTITY);
+    }
+
+    #[test]
+    fn a_rebased_model_gives_each_point_the_depth_it_had() {
+        let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 3).unwrap();
+        let shift = Vec3::new(0.004, -0.003, 0.0);
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(5))
+            .into_iter()
+            .map(|p| p - shift)
+            .collect();
+        let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+        assert_ne!(
+            m.to_local(),
+            Pose::IDENTITY,
+            "the frame is off the axis: refitted"
+        );
+        let (frame, rebased) = m.clone().rebased();
+        assert_eq!(rebased.to_local(), Pose::IDENTITY);
+        let probe = mug.sample_cloud(500, &mut ChaCha8Rng::seed_from_u64(6));
+        for p in probe.iter().map(|p| *p - shift + Vec3::new(0.0, 0.0, 0.002)) {
+            let (before, after) = (m.depth(p), rebased.depth(frame.inverse_transform_point(p)));
+            assert!((before - after).abs() < 1e-5, "{p}: {before} vs {after}");
+        }
     }
 
     #[test]

@@ -235,6 +235,9 @@ struct Outcome {
     flag_top: Option<(f64, bool)>,
     /// Whether the cloud showed the handle ([`crate::judge::handle_seen`]).
     handle_seen: bool,
+    /// Whether the answer said the cloud shows no handle
+    /// (`GoalAnswer::handle_seen` false: the wire's `HANDLE_NOT_SEEN`).
+    said_unseen: bool,
 }
 
 /// Poses within this distance of contact (m) count apart in the collision
@@ -318,6 +321,12 @@ struct Row {
     handle_seen: f64,
     sr_seen: f64,
     sr_hidden: f64,
+    /// The answer's "handle not seen" against the truth: (said, n) of the
+    /// answered trials whose cloud truly hides the handle, (not said, n) of
+    /// those that show it; SR_total of the answers that did not say it.
+    said_hidden: (usize, usize),
+    unsaid_seen: (usize, usize),
+    sr_unsaid: f64,
 }
 
 fn summarise(label: &str, o: &[Outcome]) -> Row {
@@ -362,7 +371,27 @@ fn summarise(label: &str, o: &[Outcome]) -> Row {
         handle_seen: frac(&|x| x.handle_seen),
         sr_seen: rate_among(o, true),
         sr_hidden: rate_among(o, false),
+        said_hidden: count_pair(&answered, |x| !x.handle_seen, |x| x.said_unseen),
+        unsaid_seen: count_pair(&answered, |x| x.handle_seen, |x| !x.said_unseen),
+        sr_unsaid: {
+            let unsaid: Vec<&&Outcome> = answered.iter().filter(|x| !x.said_unseen).collect();
+            if unsaid.is_empty() {
+                f64::NAN
+            } else {
+                unsaid.iter().filter(|x| x.total).count() as f64 / unsaid.len() as f64
+            }
+        },
     }
+}
+
+/// (how many of those `of` selects are also `hit`, how many it selects).
+fn count_pair(
+    o: &[&Outcome],
+    of: impl Fn(&Outcome) -> bool,
+    hit: impl Fn(&Outcome) -> bool,
+) -> (usize, usize) {
+    let sel: Vec<&&Outcome> = o.iter().filter(|x| of(x)).collect();
+    (sel.iter().filter(|x| hit(x)).count(), sel.len())
 }
 
 /// SR_total among the trials whose cloud did (`seen`) or did not show the handle.
@@ -381,6 +410,9 @@ fn row_json(r: &Row) -> Value {
            "eps_r_deg": r.eps_r, "eps_t_m": r.eps_t, "rejected": r.rejected, "latency_ms": r.ms,
            "top1_modes": r.modes, "handle_seen": r.handle_seen,
            "sr_total_handle_seen": r.sr_seen, "sr_total_handle_hidden": r.sr_hidden,
+           "handle_not_seen_flag": {"truly_hidden_said": r.said_hidden.0, "truly_hidden": r.said_hidden.1,
+                                    "truly_seen_not_said": r.unsaid_seen.0, "truly_seen": r.unsaid_seen.1,
+                                    "sr_total_not_said": r.sr_unsaid},
            "collision_flags": {
                "one_raw_sample": {"deep_flagged": r.flag_raw.deep.0, "deep": r.flag_raw.deep.1,
                                   "clear_kept_free": r.flag_raw.clear.0, "clear": r.flag_raw.clear.1},
@@ -601,6 +633,7 @@ fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) 
         flag_raw,
         flag_top,
         handle_seen,
+        said_unseen: !full.handle_seen,
     }
 }
 
@@ -956,6 +989,7 @@ impl Bench<'_> {
         ] {
             let mut rows = Vec::new();
             let mut flag_rows = Vec::new();
+            let mut unseen_rows = Vec::new();
             for (i, &(setting, proposals, base)) in settings.iter().enumerate() {
                 let t = self.trials_for(mugs, &self.racks, &each_hook, base, setting);
                 let mut label = setting.label();
@@ -998,6 +1032,14 @@ impl Bench<'_> {
                     Confusion::cell(r.flag_top.deep),
                     Confusion::cell(r.flag_top.clear),
                 ]);
+                if setting.mesh == MeshGiven::Unknown {
+                    unseen_rows.push(vec![
+                        rows.last().expect("pushed above")[0].clone(),
+                        Confusion::cell(r.said_hidden),
+                        Confusion::cell(r.unsaid_seen),
+                        pct_or_dash(r.sr_unsaid),
+                    ]);
+                }
                 let mut j = row_json(&r);
                 j["split"] = json!(split);
                 js.push(j);
@@ -1036,6 +1078,18 @@ impl Bench<'_> {
                     "top answer clear: kept free",
                 ],
                 &flag_rows,
+            );
+            body += &format!(
+                "\nThe answer's *handle not seen* flag (`GoalAnswer::handle_seen`, the wire's `HANDLE_NOT_SEEN`) against the truth (`judge::handle_seen`), unknown-mug rows ({split}): of the answered trials whose cloud truly hides the handle, how many answers say so; of those that show it, how many do not; and SR_total of the answers that do not say it — what a user who takes another view when told gets first time.\n\n"
+            );
+            body += &md_table(
+                &[
+                    "setting",
+                    "handle truly hidden: flagged",
+                    "handle truly in view: not flagged",
+                    "SR_total when not flagged",
+                ],
+                &unseen_rows,
             );
             body += "\n";
         }
