@@ -16,6 +16,13 @@
 //!    outside the body, whose radius is fitted as a line in the height (walls
 //!    narrow or flare).
 //! 4. **Origin**: on the axis, at the lowest projection (the bottom's centre).
+//! 5. **Axis refit**: the wall outside the handle's side refits the axis
+//!    (`completion::refit`, the unknown-mug model's own Gauss–Newton fit with
+//!    its information-criterion test): one view shows a quarter of the wall,
+//!    and the circle of step 1 sat about 5 mm off the axis (median).
+//! 6. **Handle direction again**, about the refitted axis: an axis off by
+//!    millimetres made body points stand out on one side and pulled the
+//!    handle's direction by up to 30°.
 //!
 //! The estimate's accuracy on the shipped mugs is measured by a test and
 //! reported in the README.
@@ -243,6 +250,47 @@ fn dominant_plane_normal(points: &[Vec3]) -> Option<Vec3> {
 
 /// Estimate the world pose of the mug frame from a world-frame cloud.
 pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
+    let (coarse, radius) = coarse_mug_pose(cloud)?;
+    Ok(refined(cloud, &coarse, radius))
+}
+
+/// Steps 5 and 6: the body axis refitted to the wall about the first
+/// estimate (`completion::refit`, the unknown-mug model's own refit), then the
+/// handle's direction found again about that axis. On one camera's view the
+/// circle fit of step 1 sees a quarter of the wall and puts the axis about
+/// 5 mm off (median); body points then stand out of the body line on one
+/// side and pull the handle's direction by up to 30°.
+fn refined(cloud: &[Vec3], coarse: &Pose, radius: f64) -> Pose {
+    let local: Vec<Vec3> = cloud.iter().map(|p| coarse.inverse_transform_point(*p)).collect();
+    let sector = crate::completion::HANDLE_SECTOR_DEG.to_radians();
+    let wall: Vec<Vec3> = local
+        .iter()
+        .copied()
+        .filter(|p| p.y.atan2(p.x).abs() > sector && p.z > crate::completion::WALL_ABOVE)
+        .collect();
+    let axis = crate::completion::refit::body_axis(&wall);
+    let frame = crate::geometry::compose(coarse, &axis);
+    let hr: Vec<(f64, f64, Vec3)> = local
+        .iter()
+        .map(|p| {
+            let q = axis.inverse_transform_point(*p);
+            (q.z as f64, q.x.hypot(q.y) as f64, Vec3::new(q.x, q.y, 0.0))
+        })
+        .collect();
+    match handle_direction(&hr, radius) {
+        Ok(h) => crate::geometry::compose(
+            &frame,
+            &crate::geometry::pose(
+                crate::geometry::Rot::from_rotation_z(h.x.y.atan2(h.x.x)),
+                Vec3::ZERO,
+            ),
+        ),
+        Err(_) => frame,
+    }
+}
+
+/// Steps 1–4: the first estimate, and the body's fitted radius (m).
+fn coarse_mug_pose(cloud: &[Vec3]) -> Result<(Pose, f64), EstimateError> {
     if cloud.len() < 64 {
         return Err(EstimateError::TooFewPoints(cloud.len()));
     }
@@ -296,6 +344,36 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
             (h as f64, r.length() as f64, r)
         })
         .collect();
+    let HandleDirection { x, a, b, threshold } = handle_direction(&hr, radius)?;
+    let axis = if bottom_is_low(&hr, a, b, threshold, radius).unwrap_or(axis.z >= 0.0) {
+        axis
+    } else {
+        -axis
+    };
+    let y = axis.cross(x);
+    // 4. Origin at the bottom's centre.
+    let bottom = pts
+        .iter()
+        .map(|p| (*p - centre_line).dot(axis))
+        .fold(Real::INFINITY, Real::min);
+    let origin = centroid + centre_line - axis * centre_line.dot(axis) + axis * bottom;
+    Ok((Pose::from_parts(origin, rot_from_axes(x, y, axis)), radius))
+}
+
+/// The handle's side found from the cloud's points about an axis.
+struct HandleDirection {
+    /// Unit radial direction of the handle (⟂ the axis).
+    x: Vec3,
+    /// The body's radius as a line in the height, r = a + b·h.
+    a: f64,
+    b: f64,
+    /// How far out of that line a point stands to count as handle (m).
+    threshold: f64,
+}
+
+/// Step 3: the handle's direction from every point's (height along the axis,
+/// distance from it, radial vector); `radius` is the body's fitted radius.
+fn handle_direction(hr: &[(f64, f64, Vec3)], radius: f64) -> Result<HandleDirection, EstimateError> {
     let fit_line = |v: &[&(f64, f64, Vec3)]| -> (f64, f64) {
         let n = v.len().max(1) as f64;
         let (mh, mr) = (
@@ -355,19 +433,7 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
         .map(|(r, excess)| r.normalize_or_zero() * (excess * excess) as Real)
         .sum::<Vec3>()
         .normalize();
-    let axis = if bottom_is_low(&hr, a, b, threshold, radius).unwrap_or(axis.z >= 0.0) {
-        axis
-    } else {
-        -axis
-    };
-    let y = axis.cross(x);
-    // 4. Origin at the bottom's centre.
-    let bottom = pts
-        .iter()
-        .map(|p| (*p - centre_line).dot(axis))
-        .fold(Real::INFINITY, Real::min);
-    let origin = centroid + centre_line - axis * centre_line.dot(axis) + axis * bottom;
-    Ok(Pose::from_parts(origin, rot_from_axes(x, y, axis)))
+    Ok(HandleDirection { x, a, b, threshold })
 }
 
 #[cfg(test)]

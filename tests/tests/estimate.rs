@@ -93,8 +93,11 @@ fn estimated_mug_frames_are_close_on_full_clouds() {
 
 /// The same estimator on one depth camera's view (1 mm noise): the weak spot
 /// the generalisation issue (#14) measures. Printed for the README; the bounds
-/// on unseen instances are today's (median 3.4°, 12 % beyond 20°), so a
-/// regression fails — the target (≤ 5 % beyond 20°) is not met yet.
+/// hold what it reaches (unseen: median 2.6°, 11 % beyond 20°, origin 2.2 mm;
+/// out of family: median 3.5°), so a regression fails — the target (≤ 5 %
+/// beyond 20°) is not met yet. The origin's bound holds the axis refit of
+/// steps 5–6 (5.9 mm without it), the out-of-family median the handle
+/// direction found again about it (12.3° without).
 #[test]
 fn estimated_mug_frames_on_single_views_are_measured() {
     for split in [MugSplit::Unseen, MugSplit::OutOfFamily] {
@@ -110,8 +113,12 @@ fn estimated_mug_frames_on_single_views_are_measured() {
             median(&trans),
         );
         assert!(!rot.is_empty(), "{split:?}: every single view refused");
+        if split == MugSplit::OutOfFamily {
+            assert!(median(&rot) < 6.0, "{split:?}: rotation errors {rot:?}");
+        }
         if split == MugSplit::Unseen {
             assert!(median(&rot) < 5.0, "{split:?}: rotation errors {rot:?}");
+            assert!(median(&trans) < 4.0, "{split:?}: origin errors (mm) {trans:?}");
             assert!(beyond * 5 <= rot.len(), "{split:?}: {beyond} beyond 20°");
             assert!(refused * 5 <= n, "{split:?}: {refused}/{n} refused");
         }

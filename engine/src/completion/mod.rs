@@ -47,7 +47,7 @@ use std::collections::HashMap;
 use crate::geometry::{Pose, Real, Vec3};
 
 mod loop_fit;
-mod refit;
+pub(crate) mod refit;
 
 /// Fewest handle points for the handle to count as seen
 /// ([`CompletedMug::handle_seen`]); the evaluation's truth (`judge::handle_seen`)
@@ -62,7 +62,7 @@ pub const MIN_NEIGHBOURS: usize = 2;
 pub const NEIGHBOUR_RADIUS: Real = 0.006;
 /// Half-angle of the sector around +x that may hold the handle (body points
 /// are taken outside it).
-const HANDLE_SECTOR_DEG: Real = 55.0;
+pub(crate) const HANDLE_SECTOR_DEG: Real = 55.0;
 /// A point counts as handle when it stands this far out of the body (m).
 const HANDLE_STANDOFF: Real = 0.002;
 /// A footprint cell belongs to the handle when this many points' disks cover
@@ -77,7 +77,7 @@ const TUBE_QUANTILE: Real = 0.9;
 const NOISE_ALLOWANCE: Real = 0.0015;
 /// Wall points for the axis refit lie this high above the bottom (m): below
 /// it, the bottom's rounded edge is no wall.
-const WALL_ABOVE: Real = 0.006;
+pub(crate) const WALL_ABOVE: Real = 0.006;
 /// Thinnest and thickest tube half-width accepted from the points (m).
 const RHO_RANGE: (Real, Real) = (0.002, 0.012);
 

@@ -196,7 +196,7 @@ fn moving_explains_the_wall(pts: &[[f64; 3]], t: &Params) -> bool {
 /// The refitted body-axis frame in the given frame (identity when the wall
 /// shows too little, or the fit would move it implausibly far). `wall`:
 /// points outside the handle's sector and above the bottom.
-pub(super) fn body_axis(wall: &[Vec3]) -> Pose {
+pub(crate) fn body_axis(wall: &[Vec3]) -> Pose {
     let stride = wall.len().div_ceil(MAX_WALL_POINTS).max(1);
     let pts: Vec<[f64; 3]> = wall
         .iter()
