@@ -254,6 +254,15 @@ pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
     Ok(refined(cloud, &coarse, radius))
 }
 
+/// [`estimate_mug_pose`] without steps 5–6, for a dense noise-free sample of
+/// a mug's whole surface (a mesh being imported): round the whole wall the
+/// circle of step 1 is already accurate, while the wall refit, meeting the
+/// inner wall and the rim's faces among the outer wall's points, leaned by up
+/// to 4° on some mugs (one import then lost its handle's opening).
+pub fn estimate_mug_pose_of_surface(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
+    Ok(coarse_mug_pose(cloud)?.0)
+}
+
 /// Steps 5 and 6: the body axis refitted to the wall about the first
 /// estimate (`completion::refit`, the unknown-mug model's own refit), then the
 /// handle's direction found again about that axis. On one camera's view the

@@ -267,3 +267,30 @@ fn a_decomposition_parry_fails_on_is_retried_on_a_finer_grid() {
         imported.report
     );
 }
+
+/// The eval's awkward file of `mug_unseen_011` (mm, y-up, STL, open rim, at
+/// the eval's seed-1 pose): when the import's frame came from the single-view
+/// estimator, whose wall refit leaned 4° on this dense surface sample, the
+/// import lost the handle's opening. It uses the whole-surface estimate.
+#[test]
+fn a_mug_whose_wall_refit_leans_imports_to_its_own_frame() {
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let mug = lib.mug("mug_unseen_011").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    rng.set_stream(11);
+    let written = write(mug, FORMS[11 % FORMS.len()], dir.path(), "leaning", &mut rng).unwrap();
+    let opts = ImportOptions {
+        vhacd_resolution: 64,
+        ..ImportOptions::new("leaning")
+    };
+    let imported = lhgd::cmd::without_panic_messages(|| import_mug(&written.path, &opts))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let e = compose(&imported.file_to_mug, &written.mug_to_file);
+    let degrees = geodesic_deg(e.rotation, Rot::IDENTITY);
+    assert!(
+        degrees < 1.0 && e.translation.length() < 0.001,
+        "{degrees}° / {} mm",
+        e.translation.length() * 1e3
+    );
+}

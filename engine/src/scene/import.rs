@@ -34,7 +34,7 @@ use std::path::{Path, PathBuf};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::estimate::{EstimateError, estimate_mug_pose};
+use crate::estimate::{EstimateError, estimate_mug_pose_of_surface};
 use crate::geometry::{Pose, Real, Rot, Vec3, inverse, pose, rot_from_axes};
 use crate::scene::SceneError;
 use crate::scene::asset::{
@@ -376,7 +376,7 @@ pub fn import_mesh(raw: TriMesh, path: &Path, opts: &ImportOptions) -> Result<Im
     // 5. Frame, from a dense noise-free sample of the surface.
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let cloud = joined.sample_surface(FRAME_POINTS, &mut rng);
-    let estimated = estimate_mug_pose(&cloud).map_err(|source| match source {
+    let estimated = estimate_mug_pose_of_surface(&cloud).map_err(|source| match source {
         EstimateError::NoHandle(why) => ImportError::NoHandle {
             path: path.into(),
             why,
