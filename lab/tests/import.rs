@@ -246,18 +246,29 @@ fn meshes_that_cannot_be_repaired_fail_with_what_and_where() {
     expect(&p, &opts, &["cannot read STL"]);
 }
 
+/// The awkward file `lhgd eval` writes of mug `id`: seed 1, stream `place`
+/// (its place among the held-out mugs), the form of that place.
+fn eval_awkward_file(
+    lib: &AssetLibrary,
+    id: &str,
+    place: u64,
+    dir: &Path,
+    name: &str,
+) -> lhgd::awkward::Written {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    rng.set_stream(place);
+    let form = FORMS[place as usize % FORMS.len()];
+    write(lib.mug(id).unwrap(), form, dir, name, &mut rng).unwrap()
+}
+
 /// parry's decomposition panics on a degenerate clipping hull for this mug in
 /// this form (found by `lhgd eval`'s imports at 96³): the import catches it
 /// and retries on a finer grid instead of failing or crashing.
 #[test]
 fn a_decomposition_parry_fails_on_is_retried_on_a_finer_grid() {
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
-    let mug = lib.mug("mug_unseen_010").unwrap();
     let dir = tempfile::tempdir().unwrap();
-    // The eval's draw for this mug: seed 1, stream = its place among the held-out mugs.
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    rng.set_stream(10);
-    let written = write(mug, FORMS[10 % FORMS.len()], dir.path(), "retried", &mut rng).unwrap();
+    let written = eval_awkward_file(&lib, "mug_unseen_010", 10, dir.path(), "retried");
     let imported =
         lhgd::cmd::without_panic_messages(|| import_mug(&written.path, &ImportOptions::new("retried")))
             .unwrap_or_else(|e| panic!("{e}"));
@@ -275,11 +286,8 @@ fn a_decomposition_parry_fails_on_is_retried_on_a_finer_grid() {
 #[test]
 fn a_mug_whose_wall_refit_leans_imports_to_its_own_frame() {
     let lib = AssetLibrary::load(&committed_assets()).unwrap();
-    let mug = lib.mug("mug_unseen_011").unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    rng.set_stream(11);
-    let written = write(mug, FORMS[11 % FORMS.len()], dir.path(), "leaning", &mut rng).unwrap();
+    let written = eval_awkward_file(&lib, "mug_unseen_011", 11, dir.path(), "leaning");
     let opts = ImportOptions {
         vhacd_resolution: 64,
         ..ImportOptions::new("leaning")

@@ -795,16 +795,22 @@ mod tests {
         assert!(m.depth(Vec3::new(0.0, 0.0, 0.05)) > 0.01);
     }
 
-    #[test]
-    fn a_frame_off_the_axis_is_refitted_onto_it_and_an_exact_one_can_be_trusted() {
+    /// A training mug's 2 000-point cloud in a frame whose origin is `shift`
+    /// off the mug's axis: (mug, shift, cloud).
+    fn cloud_off_the_axis() -> (crate::scene::Mug, Vec3, Vec<Vec3>) {
         let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 3).unwrap();
         let shift = Vec3::new(0.004, -0.003, 0.0);
-        // The cloud in a frame whose origin is `shift` off the mug's axis.
         let cloud: Vec<Vec3> = mug
             .sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(5))
             .into_iter()
             .map(|p| p - shift)
             .collect();
+        (mug, shift, cloud)
+    }
+
+    #[test]
+    fn a_frame_off_the_axis_is_refitted_onto_it_and_an_exact_one_can_be_trusted() {
+        let (_, shift, cloud) = cloud_off_the_axis();
         let refit = CompletedMug::from_cloud(&cloud, 0.0).unwrap();
         // The model's frame sits on the true axis: a given-frame point p is
         // the true p + shift, so the given origin maps to +shift.
@@ -817,13 +823,7 @@ mod tests {
 
     #[test]
     fn a_rebased_model_gives_each_point_the_depth_it_had() {
-        let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 3).unwrap();
-        let shift = Vec3::new(0.004, -0.003, 0.0);
-        let cloud: Vec<Vec3> = mug
-            .sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(5))
-            .into_iter()
-            .map(|p| p - shift)
-            .collect();
+        let (mug, shift, cloud) = cloud_off_the_axis();
         let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
         assert_ne!(
             m.to_local(),

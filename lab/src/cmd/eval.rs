@@ -369,18 +369,11 @@ fn summarise(label: &str, o: &[Outcome]) -> Row {
         flag_raw: Confusion::of(o.iter().filter_map(|x| x.flag_raw)),
         flag_top: Confusion::of(o.iter().filter_map(|x| x.flag_top)),
         handle_seen: frac(&|x| x.handle_seen),
-        sr_seen: rate_among(o, true),
-        sr_hidden: rate_among(o, false),
+        sr_seen: rate_among(o, |x| x.handle_seen),
+        sr_hidden: rate_among(o, |x| !x.handle_seen),
         said_hidden: count_pair(&answered, |x| !x.handle_seen, |x| x.said_unseen),
         unsaid_seen: count_pair(&answered, |x| x.handle_seen, |x| !x.said_unseen),
-        sr_unsaid: {
-            let unsaid: Vec<&&Outcome> = answered.iter().filter(|x| !x.said_unseen).collect();
-            if unsaid.is_empty() {
-                f64::NAN
-            } else {
-                unsaid.iter().filter(|x| x.total).count() as f64 / unsaid.len() as f64
-            }
-        },
+        sr_unsaid: rate_among(o, |x| !x.rejected && !x.said_unseen),
     }
 }
 
@@ -394,9 +387,10 @@ fn count_pair(
     (sel.iter().filter(|x| hit(x)).count(), sel.len())
 }
 
-/// SR_total among the trials whose cloud did (`seen`) or did not show the handle.
-fn rate_among(o: &[Outcome], seen: bool) -> f64 {
-    let of: Vec<&Outcome> = o.iter().filter(|x| x.handle_seen == seen).collect();
+/// SR_total among the trials `of` selects (NaN when none): those whose cloud
+/// did or did not show the handle, or the answers that did not say it was hidden.
+fn rate_among(o: &[Outcome], of: impl Fn(&Outcome) -> bool) -> f64 {
+    let of: Vec<&Outcome> = o.iter().filter(|x| of(x)).collect();
     if of.is_empty() {
         return f64::NAN;
     }
