@@ -194,10 +194,52 @@ impl MugModel {
 
     /// Does the mug at `p` overlap the rack beyond `tol`? (Stops early.)
     pub fn overlaps(&self, p: &Pose, rack: &Rack, tol: Real) -> bool {
+        self.overlap_witness(p, rack, tol, 0).is_some()
+    }
+
+    /// [`MugModel::overlaps`], testing first where `hint` (a witness an
+    /// earlier call returned, or 0) says, and returning where the overlap was
+    /// found: a part pair of the known solid, or a chunk of the rack's surface
+    /// samples for the completed model. Whether it overlaps does not depend
+    /// on `hint` (tested); only how soon the test stops does. The proposals of
+    /// one candidate's correction sit millimetres apart, so most overlap
+    /// where the one before did.
+    pub fn overlap_witness(&self, p: &Pose, rack: &Rack, tol: Real, hint: usize) -> Option<usize> {
         match self {
-            MugModel::Known { solid, .. } => solid.overlaps(p, &rack.solid, &Pose::IDENTITY, tol),
-            MugModel::Completed { mug, .. } => Self::completed_depth(mug, p, rack, tol) > tol,
+            MugModel::Known { solid, .. } => {
+                solid.overlapping_pair(p, &rack.solid, &Pose::IDENTITY, tol, hint)
+            }
+            MugModel::Completed { mug, .. } => Self::completed_overlap(mug, p, rack, tol, hint),
         }
+    }
+
+    /// The chunk of the rack's surface samples, tested from `first` on and
+    /// wrapping round, that holds a sample deeper than `tol` inside the
+    /// completed mug at `p`. The same answer as
+    /// `completed_depth(.., tol) > tol`: a chunk is skipped only when its
+    /// ball cannot hold a point deeper than `tol` (from 0, the depths
+    /// `completed_depth` starts at, the answer is "overlapping" at once).
+    fn completed_overlap(
+        mug: &CompletedMug,
+        p: &Pose,
+        rack: &Rack,
+        tol: Real,
+        first: usize,
+    ) -> Option<usize> {
+        let n = rack.surface.len();
+        if tol < 0.0 {
+            return Some(first.min(n.saturating_sub(1)));
+        }
+        let to_mug = compose(&mug.to_local(), &p.inverse());
+        let first = if n == 0 { 0 } else { first % n };
+        (first..n).chain(0..first).find(|&c| {
+            let chunk = &rack.surface[c];
+            mug.may_be_deeper(to_mug.transform_point(chunk.centre), chunk.radius, tol)
+                && chunk
+                    .points
+                    .iter()
+                    .any(|s| mug.depth_local(to_mug.transform_point(*s)) > tol)
+        })
     }
 }
 
@@ -275,11 +317,11 @@ pub fn correct(
     rng: &mut ChaCha8Rng,
     deadline: Option<Instant>,
 ) -> Result<(Pose, bool, usize), GdcError> {
-    if !model.overlaps(predicted, rack, params.tolerance) {
+    let Some(hint) = model.overlap_witness(predicted, rack, params.tolerance, 0) else {
         return Ok((*predicted, false, 0));
-    }
+    };
     if params.proposals <= 1 {
-        return correct_single(model, predicted, rack, params, renoise, rng, deadline);
+        return correct_single(model, predicted, hint, rack, params, renoise, rng, deadline);
     }
     let mut current = *predicted;
     for it in 1..=params.max_iters {
@@ -295,7 +337,10 @@ pub fn correct(
             }
         }
         current = best.expect("at least one proposal").1;
-        if !model.overlaps(&current, rack, params.tolerance) {
+        if model
+            .overlap_witness(&current, rack, params.tolerance, hint)
+            .is_none()
+        {
             return Ok((current, false, it));
         }
     }
@@ -320,9 +365,11 @@ const SEQUENTIAL_ITERATIONS: usize = 16;
 /// the one-by-one loop finds. A candidate that stays stuck — the latency
 /// tail — then costs a chunk's wall time per `PROPOSAL_CHUNK` iterations
 /// instead of one iteration's.
+#[allow(clippy::too_many_arguments)]
 fn correct_single(
     model: &MugModel,
     predicted: &Pose,
+    mut hint: usize,
     rack: &Rack,
     params: &GdcParams,
     renoise: &TranslationRenoise,
@@ -332,9 +379,11 @@ fn correct_single(
     let proposals: Vec<Result<Pose, ScheduleError>> = (0..params.max_iters)
         .map(|_| renoise.renoise_pose(predicted, params.t_c, rng))
         .collect();
-    let frees = |q: &Result<Pose, ScheduleError>| match q {
-        Ok(q) => !model.overlaps(q, rack, params.tolerance),
-        Err(_) => true,
+    // Where the proposal before overlapped (one by one), or the last such
+    // place (in the parallel chunks): only how soon a test stops depends on it.
+    let witness = |q: &Result<Pose, ScheduleError>, hint: usize| match q {
+        Ok(q) => model.overlap_witness(q, rack, params.tolerance, hint),
+        Err(_) => None,
     };
     let mut start = 0;
     while start < proposals.len() {
@@ -348,8 +397,14 @@ fn correct_single(
         };
         let chunk = &proposals[start..(start + width).min(proposals.len())];
         let first = match chunk {
-            [one] => frees(one).then_some(0),
-            _ => chunk.par_iter().position_first(frees),
+            [one] => match witness(one, hint) {
+                Some(w) => {
+                    hint = w;
+                    None
+                }
+                None => Some(0),
+            },
+            _ => chunk.par_iter().position_first(|q| witness(q, hint).is_none()),
         };
         if let Some(i) = first {
             return Ok((chunk[i].clone()?, false, start + i + 1));
@@ -743,6 +798,12 @@ mod tests {
                 let want = reference(&m, &p, stop);
                 let got = MugModel::completed_depth(&m, &p, &rack, stop);
                 assert_eq!(got.to_bits(), want.to_bits(), "pose {n}: {got} vs {want}");
+                if stop < Real::INFINITY {
+                    // The overlap test, started at any chunk, answers as the depth does.
+                    let first = rng.random_range(0..rack.surface.len());
+                    let witness = MugModel::completed_overlap(&m, &p, &rack, stop, first);
+                    assert_eq!(witness.is_some(), want > stop, "pose {n} from chunk {first}");
+                }
                 if want > 0.0005 {
                     overlapping += 1;
                 } else {
@@ -752,6 +813,49 @@ mod tests {
         }
         assert!(
             overlapping > 1_000 && free > 1_000,
+            "overlapping {overlapping}, free {free}"
+        );
+    }
+
+    /// The known solid's overlap test, started at any part pair, answers as
+    /// the full penetration depth does, and names a pair that overlaps.
+    #[test]
+    fn the_known_overlap_test_answers_alike_from_any_pair() {
+        use rand::RngExt;
+        let (mug, rack) = fixture();
+        let model = MugModel::known(&mug);
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let pairs = mug.solid.parts.len() * rack.solid.parts.len();
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        let (mut overlapping, mut free) = (0, 0);
+        for n in 0..4_000 {
+            let t = Vec3::new(
+                rng.random_range(-0.02..0.02),
+                rng.random_range(-0.02..0.02),
+                rng.random_range(-0.02..0.02),
+            );
+            let p = compose(&pose(Rot::from_scaled_axis(t * 10.0), t), &hung);
+            let tol = 0.0005;
+            let want = model.penetration(&p, &rack) > tol;
+            let first = rng.random_range(0..pairs);
+            let got = model.overlap_witness(&p, &rack, tol, first);
+            assert_eq!(got.is_some(), want, "pose {n} from pair {first}");
+            if let Some(f) = got {
+                let nb = rack.solid.parts.len();
+                let depth = crate::scene::solid::sat_depth(
+                    &mug.solid.parts[f / nb],
+                    &p,
+                    &rack.solid.parts[f % nb],
+                    &Pose::IDENTITY,
+                );
+                assert!(depth > tol, "pose {n}: the named pair is {depth} deep");
+                overlapping += 1;
+            } else {
+                free += 1;
+            }
+        }
+        assert!(
+            overlapping > 500 && free > 500,
             "overlapping {overlapping}, free {free}"
         );
     }

@@ -28,6 +28,13 @@ pub struct ConvexPart {
     planes: Vec<(Vec3, Real)>,
     /// Unit edge directions, parallel duplicates removed (SAT cross axes).
     edge_dirs: Vec<Vec3>,
+    /// Per plane, min over the hull vertices of `n·p` (the max is the
+    /// plane's offset): the part's own extent along its face normals, which
+    /// every separating-axis test of it needs and which never changes.
+    plane_lo: Vec<Real>,
+    /// The hull vertices again, one array per coordinate, for the SAT's
+    /// vectorised extents ([`Extents`]).
+    soa: Extents,
     /// Local AABB centre and half-extents.
     centre: Vec3,
     half: Vec3,
@@ -91,11 +98,15 @@ impl ConvexPart {
             (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
         );
+        let soa = Extents::of(&verts);
+        let plane_lo = planes.iter().map(|&(n, _)| soa.along(n).0).collect();
         Some(ConvexPart {
             hull,
             points: verts,
             planes,
             edge_dirs,
+            plane_lo,
+            soa,
             centre: (lo + hi) * 0.5,
             half: (hi - lo) * 0.5,
         })
@@ -203,12 +214,39 @@ impl Solid {
     /// ([`sat_depth_exceeds`]), so a clear overlap or a clear miss costs far
     /// less than [`Solid::penetration`].
     pub fn overlaps(&self, pose_a: &Pose, other: &Solid, pose_b: &Pose, tol: Real) -> bool {
-        let mut hit = false;
-        self.for_each_near_pair(pose_a, other, pose_b, |_, _, pa, pb| {
-            hit = sat_depth_exceeds(pa, pose_a, pb, pose_b, tol);
-            hit
-        });
-        hit
+        self.overlapping_pair(pose_a, other, pose_b, tol, 0).is_some()
+    }
+
+    /// [`Solid::overlaps`] that tests the part pairs from the flat index
+    /// `first` (`i · other.parts.len() + j`) on, wrapping round, and names the
+    /// pair it stopped at. The answer does not depend on `first` — any pair
+    /// deeper than `tol` is found in any order — but a correction loop that
+    /// starts where its last proposal overlapped finds the next overlap at
+    /// once instead of after every pair before it.
+    pub fn overlapping_pair(
+        &self,
+        pose_a: &Pose,
+        other: &Solid,
+        pose_b: &Pose,
+        tol: Real,
+        first: usize,
+    ) -> Option<usize> {
+        let nb = other.parts.len();
+        let n = self.parts.len() * nb;
+        if n == 0 {
+            return None;
+        }
+        let boxes_a: Vec<(Vec3, Vec3)> = self.parts.iter().map(|p| p.world_box(pose_a)).collect();
+        let boxes_b: Vec<(Vec3, Vec3)> = other.parts.iter().map(|p| p.world_box(pose_b)).collect();
+        let first = first % n;
+        (first..n).chain(0..first).find(|&f| {
+            let (i, j) = (f / nb, f % nb);
+            let ((ca, ha), (cb, hb)) = (boxes_a[i], boxes_b[j]);
+            // Written as the negation so that a NaN gap is tested, as in
+            // `for_each_near_pair`.
+            !(((ca - cb).abs() - (ha + hb)).max_element() > 0.0)
+                && sat_depth_exceeds(&self.parts[i], pose_a, &other.parts[j], pose_b, tol)
+        })
     }
 
     /// Run `visit(i, j, part_i, part_j)` for every part pair whose world AABBs
@@ -259,47 +297,124 @@ pub fn sat_depth_exceeds(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: 
 /// [`sat_depth`]'s axis loop, also stopping once the running minimum is at or
 /// below `stop` (`−∞`: never early, the plain depth).
 fn sat_walk(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose, stop: Real) -> Real {
+    thread_local! {
+        /// B's points in A's frame and its rotated edge directions: buffers
+        /// kept per thread, so that a test allocates nothing.
+        static SCRATCH: std::cell::RefCell<(Extents, Vec<Vec3>)> = Default::default();
+    }
+    SCRATCH.with_borrow_mut(|(pts_b, edges_b)| sat_walk_in(a, pose_a, b, pose_b, stop, pts_b, edges_b))
+}
+
+fn sat_walk_in(
+    a: &ConvexPart,
+    pose_a: &Pose,
+    b: &ConvexPart,
+    pose_b: &Pose,
+    stop: Real,
+    pts_b: &mut Extents,
+    edges_b: &mut Vec<Vec3>,
+) -> Real {
     // Work in A's frame.
     let b_in_a = pose_a.inverse() * *pose_b;
-    let pts_a = a.points();
-    let pts_b: Vec<Vec3> = b.points().iter().map(|&p| b_in_a.transform_point(p)).collect();
-    let extent = |pts: &[Vec3], n: Vec3| {
-        pts.iter()
-            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), p| {
-                let d = p.dot(n);
-                (lo.min(d), hi.max(d))
-            })
-    };
+    pts_b.fill(b.points().iter().map(|&p| b_in_a.transform_point(p)));
     let mut depth = Real::INFINITY;
-    let mut test = |n: Vec3| -> bool {
-        let (a0, a1) = extent(pts_a, n);
-        let (b0, b1) = extent(&pts_b, n);
+    let mut test = |(a0, a1): (Real, Real), n: Vec3| -> bool {
+        let (b0, b1) = pts_b.along(n);
         let overlap = (a1 - b0).min(b1 - a0);
         depth = depth.min(overlap);
         overlap <= 0.0 || depth <= stop
     };
-    // Face normals first: most separated pairs fail here cheaply.
-    for &(n, _) in &a.planes {
-        if test(n) {
+    // Face normals first: most separated pairs fail here cheaply. A's own
+    // extent along them was taken when the part was built.
+    for (&(n, hi), &lo) in a.planes.iter().zip(&a.plane_lo) {
+        if test((lo, hi), n) {
             return depth;
         }
     }
     let rot = b_in_a.rotation;
     for &(n, _) in &b.planes {
-        if test(rot * n) {
+        let n = rot * n;
+        if test(a.soa.along(n), n) {
             return depth;
         }
     }
+    edges_b.clear();
+    edges_b.extend(b.edge_dirs.iter().map(|&eb| rot * eb));
     for &ea in &a.edge_dirs {
-        for &eb in &b.edge_dirs {
-            let n = ea.cross(rot * eb);
+        for &eb in edges_b.iter() {
+            let n = ea.cross(eb);
             let len = n.length();
-            if len > 1e-5 && test(n / len) {
+            let u = n / len;
+            if len > 1e-5 && test(a.soa.along(u), u) {
                 return depth;
             }
         }
     }
     depth
+}
+
+/// Points as three coordinate arrays, for [`Extents::along`].
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Extents {
+    x: Vec<Real>,
+    y: Vec<Real>,
+    z: Vec<Real>,
+}
+
+/// Lanes of [`Extents::along`]'s partial minima and maxima: independent
+/// chains the compiler keeps in vector registers.
+const EXTENT_LANES: usize = 8;
+
+impl Extents {
+    fn of(points: &[Vec3]) -> Extents {
+        let mut e = Extents::default();
+        e.fill(points.iter().copied());
+        e
+    }
+
+    /// Replace the points, keeping the buffers.
+    fn fill(&mut self, points: impl Iterator<Item = Vec3>) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+        for p in points {
+            self.x.push(p.x);
+            self.y.push(p.y);
+            self.z.push(p.z);
+        }
+    }
+
+    /// `(min, max)` of `p·n` over the points. Bit for bit the fold over
+    /// `p.dot(n)`: each product is glam's `(x·nx + y·ny) + z·nz`, and a
+    /// minimum or maximum of finite values does not depend on the order.
+    #[inline]
+    fn along(&self, n: Vec3) -> (Real, Real) {
+        let len = self.x.len();
+        let mut lo = [Real::INFINITY; EXTENT_LANES];
+        let mut hi = [Real::NEG_INFINITY; EXTENT_LANES];
+        let whole = len - len % EXTENT_LANES;
+        for base in (0..whole).step_by(EXTENT_LANES) {
+            let (x, y, z) = (
+                &self.x[base..base + EXTENT_LANES],
+                &self.y[base..base + EXTENT_LANES],
+                &self.z[base..base + EXTENT_LANES],
+            );
+            for l in 0..EXTENT_LANES {
+                let d = x[l] * n.x + y[l] * n.y + z[l] * n.z;
+                lo[l] = lo[l].min(d);
+                hi[l] = hi[l].max(d);
+            }
+        }
+        for i in whole..len {
+            let d = self.x[i] * n.x + self.y[i] * n.y + self.z[i] * n.z;
+            lo[0] = lo[0].min(d);
+            hi[0] = hi[0].max(d);
+        }
+        (
+            lo.iter().copied().fold(Real::INFINITY, Real::min),
+            hi.iter().copied().fold(Real::NEG_INFINITY, Real::max),
+        )
+    }
 }
 
 /// A boolean occupancy grid in an asset's frame: cell (i, j, k) is occupied
@@ -477,6 +592,76 @@ mod tests {
         Solid {
             parts: vec![ConvexPart::from_points(&pts).unwrap()],
         }
+    }
+
+    /// The SAT as first written: every extent a fold of `p.dot(n)` over
+    /// freshly transformed points. The vectorised [`sat_depth`] must return
+    /// its value exactly.
+    fn sat_depth_by_folds(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose) -> Real {
+        let b_in_a = pose_a.inverse() * *pose_b;
+        let pts_b: Vec<Vec3> = b.points().iter().map(|&p| b_in_a.transform_point(p)).collect();
+        let extent = |pts: &[Vec3], n: Vec3| {
+            pts.iter()
+                .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), p| {
+                    let d = p.dot(n);
+                    (lo.min(d), hi.max(d))
+                })
+        };
+        let mut depth = Real::INFINITY;
+        // Each axis's overlap; the walk stops at the first separating one.
+        let mut test = |n: Vec3| {
+            let (a0, a1) = extent(a.points(), n);
+            let (b0, b1) = extent(&pts_b, n);
+            let overlap = (a1 - b0).min(b1 - a0);
+            depth = depth.min(overlap);
+            overlap <= 0.0
+        };
+        let rot = b_in_a.rotation;
+        let mut axes = a
+            .planes
+            .iter()
+            .map(|&(n, _)| n)
+            .chain(b.planes.iter().map(|&(n, _)| rot * n));
+        if axes.any(&mut test) {
+            return depth;
+        }
+        for &ea in &a.edge_dirs {
+            for &eb in &b.edge_dirs {
+                let n = ea.cross(rot * eb);
+                let len = n.length();
+                if len > 1e-5 && test(n / len) {
+                    return depth;
+                }
+            }
+        }
+        depth
+    }
+
+    #[test]
+    fn the_vectorised_sat_equals_the_plain_folds() {
+        use crate::scene::library::generate_mug;
+        use rand::{RngExt, SeedableRng};
+        let mug = generate_mug(2024, crate::scene::mug::MugSplit::Train, 0).unwrap();
+        let rack = crate::scene::Rack::generate(&crate::scene::rack::standard_racks()[2]).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut overlapping = 0;
+        for _ in 0..300 {
+            let (at, _) = rack.hooks[0].point_at(rng.random_range(0.2..1.0));
+            let p = pose(
+                crate::geometry::random_rotation(&mut rng),
+                at + crate::geometry::random_unit_vector(&mut rng) * rng.random_range(0.0..0.08),
+            );
+            for pa in &mug.solid.parts {
+                for pb in &rack.solid.parts {
+                    let want = sat_depth_by_folds(pa, &p, pb, &Pose::IDENTITY);
+                    let got = sat_depth(pa, &p, pb, &Pose::IDENTITY);
+                    // Equal values (a zero may differ in sign: min(−0, +0) is either).
+                    assert!(got == want, "{got} vs {want}");
+                    overlapping += usize::from(want > 0.0);
+                }
+            }
+        }
+        assert!(overlapping > 100, "{overlapping} overlapping pairs");
     }
 
     #[test]
