@@ -270,6 +270,10 @@ pub fn c_gdc(model: &MugModel, p: &Pose, rack: &Rack, down: Vec3, params: &GdcPa
         if w.max(end).cmplt(lo).any() || w.min(end).cmpgt(hi).any() {
             continue;
         }
+        // A drop straight down the rack's z: one column of the grid.
+        if rack.voxels.add_vertical_drop_hits(w, down, params.z_step, &mut hits) {
+            continue;
+        }
         // Most samples drop through an empty column of the rack grid: one
         // test instead of one per height (exact, see `segment_may_hit`).
         if !rack
@@ -613,6 +617,40 @@ mod tests {
         }
         // Both outcomes occur, so the test exercises the skip and the full loop.
         assert!(skipped > 10_000 && hit > 1_000, "skipped {skipped}, hit {hit}");
+    }
+
+    /// The vertical drop's column walk counts the heights that the per-height
+    /// lookups count, on 10⁵ drops in and around the rack (down −z, with
+    /// signed zeros, and turned about z), and declines a tilted drop.
+    #[test]
+    fn the_vertical_drop_counts_what_the_lookups_count() {
+        use rand::RngExt;
+        let (_, rack) = fixture();
+        let g = &rack.voxels;
+        let (lo, hi) = rack.solid.bounds();
+        let params = GdcParams::default();
+        let steps = (params.z_max / params.z_step).floor() as usize + 1;
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let turned = Rot::from_rotation_z(0.4).inverse() * -Vec3::Z;
+        let mut hit = 0;
+        for n in 0..100_000 {
+            let a = Vec3::new(
+                rng.random_range(lo.x - 0.01..hi.x + 0.01),
+                rng.random_range(lo.y - 0.01..hi.y + 0.01),
+                rng.random_range(lo.z - 0.01..hi.z + 0.06),
+            );
+            let down = [-Vec3::Z, Vec3::new(-0.0, 0.0, -1.0), turned][n % 3];
+            let want: Vec<usize> = (0..steps)
+                .map(|k| g.occupied_at(a + down * (k as Real * params.z_step)) as usize)
+                .collect();
+            let mut got = vec![0; steps];
+            assert!(g.add_vertical_drop_hits(a, down, params.z_step, &mut got));
+            assert_eq!(got, want, "drop from {a:?} along {down:?}");
+            hit += want.iter().any(|&h| h > 0) as usize;
+        }
+        assert!(hit > 1_000, "{hit} drops hit the rack");
+        let tilted = Vec3::new(0.01, 0.0, -1.0).normalize();
+        assert!(!g.add_vertical_drop_hits(lo, tilted, params.z_step, &mut vec![0; steps]));
     }
 
     #[test]

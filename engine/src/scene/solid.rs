@@ -557,6 +557,51 @@ impl VoxelGrid {
         self.bits[idx / 64] >> (idx % 64) & 1 == 1
     }
 
+    /// Adds 1 to `hits[k]` for every k where `occupied_at(a + down·(k·step))`,
+    /// for a drop straight down the grid's z axis (`down.x` and `down.y`
+    /// zero, which is how world −z reads in a rack frame turned about z
+    /// only). The same answers as calling [`VoxelGrid::occupied_at`] per
+    /// height — the x and y of `a + down·s` are those of `a` exactly — but
+    /// the column is found once, and a height costs one division instead of
+    /// three (tested on 10⁵ drops). `false` (nothing added) when the drop is
+    /// not vertical or `a` is not finite: the caller then asks per height.
+    pub fn add_vertical_drop_hits(&self, a: Vec3, down: Vec3, step: Real, hits: &mut [usize]) -> bool {
+        if down.x != 0.0 || down.y != 0.0 || !a.is_finite() || !down.z.is_finite() {
+            return false;
+        }
+        let fx = (a.x - self.origin.x) / self.cell + 0.5;
+        let fy = (a.y - self.origin.y) / self.cell + 0.5;
+        if fx < 0.0 || fy < 0.0 {
+            return true;
+        }
+        let (i, j) = (fx as usize, fy as usize);
+        if i >= self.dims[0] || j >= self.dims[1] || hits.is_empty() {
+            return true;
+        }
+        let fz_at = |k: usize| (a.z + down.z * (k as Real * step) - self.origin.z) / self.cell + 0.5;
+        // The cell index is monotone in k (each operation rounds
+        // monotonically), so the drop's cells lie between its ends': a drop
+        // past the column's occupied range hits nothing, as
+        // `segment_may_hit` argues.
+        let (lo, hi) = self.columns[j * self.dims[0] + i];
+        let (f0, f1) = (fz_at(0), fz_at(hits.len() - 1));
+        let (k_lo, k_hi) = (f0.min(f1).max(0.0) as u32, f0.max(f1).max(0.0) as u32);
+        if lo > hi || lo > k_hi || hi < k_lo || f0.max(f1) < 0.0 {
+            return true;
+        }
+        for (k, h) in hits.iter_mut().enumerate() {
+            let fz = fz_at(k);
+            if fz < 0.0 {
+                continue;
+            }
+            let kz = fz as usize;
+            if kz < self.dims[2] && self.is_set([i, j, kz]) {
+                *h += 1;
+            }
+        }
+        true
+    }
+
     /// Centres of all occupied cells (asset frame).
     pub fn occupied_centres(&self) -> Vec<Vec3> {
         let mut out = Vec::with_capacity(self.occupied);
