@@ -229,3 +229,74 @@ fn poses_do_not_depend_on_the_thread_count() {
     );
     assert_eq!(one, run(2, &[mate, a], 1), "2 threads, behind a batch mate");
 }
+
+/// The folded step's output on the shipped weights, saved as bits when the
+/// step was first folded (`tests/fixtures/folded_step_bits.json`): a change
+/// to the inference code that is meant to be exact (a loop reordered, a
+/// kernel retiled) must leave it bit for bit on both FMA paths; the portable
+/// path (no FMA) rounds each product and stays within 1e-5 of it. Written
+/// again only on purpose, with `LHGD_RECORD_FIXTURES=1`.
+#[test]
+fn the_folded_step_reproduces_its_saved_output() {
+    use lhgd_engine::model::infer::{InferenceNet, Scratch};
+    use lhgd_engine::model::kernel::Isa;
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let table = EmbeddingTable::load(&committed_assets().join("weights/lhgd/language.json")).unwrap();
+    let s = sampler(&lib);
+    let mug = lib.mug("mug_unseen_002").unwrap();
+    let cloud = mug.sample_cloud(1000, &mut rand_chacha::ChaCha8Rng::seed_from_u64(8));
+    let req = s
+        .prepare(&cloud, "rack_height", table.get("higher").unwrap(), 4, 2)
+        .unwrap();
+    // 19 rows: whole and partial register tiles of every path.
+    let rows = 19;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let poses: Vec<f32> = (0..rows)
+        .flat_map(|_| {
+            let p = s.scheduler().sample_prior(&mut rng).unwrap();
+            lhgd_engine::model::state_features(&p)
+        })
+        .collect();
+    let contexts = vec![req.tokens(); rows];
+    let output = |fast: &InferenceNet| -> Vec<f32> {
+        let mut all = Vec::new();
+        for t in [0.02f32, 0.5, 0.98] {
+            let mut out = vec![0f32; rows * 6];
+            fast.step(
+                &contexts,
+                &poses,
+                &fast.time_table(t),
+                &mut out,
+                &mut Scratch::default(),
+            );
+            all.extend(out);
+        }
+        all
+    };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/folded_step_bits.json");
+    let fma = Isa::available().iter().copied().find(|i| *i != Isa::Portable);
+    if std::env::var_os("LHGD_RECORD_FIXTURES").is_some() {
+        let isa = fma.expect("the fixture is recorded on an FMA path");
+        let bits: Vec<u32> = output(&InferenceNet::with_isa(&s.model, isa))
+            .iter()
+            .map(|v| v.to_bits())
+            .collect();
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, serde_json::to_string(&bits).unwrap()).unwrap();
+        eprintln!("recorded {}", path.display());
+    }
+    let saved: Vec<u32> = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let saved: Vec<f32> = saved.into_iter().map(f32::from_bits).collect();
+    for &isa in Isa::available() {
+        let got = output(&InferenceNet::with_isa(&s.model, isa));
+        assert_eq!(got.len(), saved.len());
+        if isa == Isa::Portable {
+            for (a, b) in got.iter().zip(&saved) {
+                assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "{isa:?}: {a} vs {b}");
+            }
+        } else {
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&saved), "{isa:?} differs from the saved output");
+        }
+    }
+}

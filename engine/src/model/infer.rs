@@ -431,13 +431,18 @@ impl InferenceNet {
                     *ra = dot(q, &ka[a * d..(a + 1) * d]) * self.scale;
                 }
                 softmax_in_place(&mut r_a);
+                // Per element y = bias + Σ_a r_a·vo[a] (agents in order), then
+                // x + y: the loops run element-innermost so that they
+                // vectorise, each element's operations in the same order.
                 let dst = &mut tokens[(r * TOKENS + j) * d..(r * TOKENS + j + 1) * d];
-                for e in 0..d {
-                    let mut y = self.bias_out[e];
-                    for (a, &ra) in r_a.iter().enumerate() {
-                        y += ra * vo[a * d + e];
+                dst.copy_from_slice(&self.bias_out);
+                for (&ra, va) in r_a.iter().zip(vo.chunks_exact(d)) {
+                    for (y, &v) in dst.iter_mut().zip(va) {
+                        *y += ra * v;
                     }
-                    dst[e] = x[e] + y;
+                }
+                for (y, &xe) in dst.iter_mut().zip(x) {
+                    *y = xe + *y;
                 }
             }
         }
