@@ -238,7 +238,7 @@ impl MugModel {
                 && chunk
                     .points
                     .iter()
-                    .any(|s| mug.depth_local(to_mug.transform_point(*s)) > tol)
+                    .any(|s| mug.deeper_than_local(to_mug.transform_point(*s), tol))
         })
     }
 }
@@ -271,7 +271,10 @@ pub fn c_gdc(model: &MugModel, p: &Pose, rack: &Rack, down: Vec3, params: &GdcPa
             continue;
         }
         // A drop straight down the rack's z: one column of the grid.
-        if rack.voxels.add_vertical_drop_hits(w, down, params.z_step, &mut hits) {
+        if rack
+            .voxels
+            .add_vertical_drop_hits(w, down, params.z_step, &mut hits)
+        {
             continue;
         }
         // Most samples drop through an empty column of the rack grid: one

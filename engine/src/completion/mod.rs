@@ -122,6 +122,25 @@ impl HandleSlab {
         r - (r - footprint).hypot(p.y)
     }
 
+    /// `depth_at(p) > tol` for `tol ≥ 0`, without the square root where a
+    /// bound already answers: the depth is never above the slab's nor the
+    /// footprint's (see `depth_at`).
+    fn deeper_than(&self, p: Vec3, tol: Real) -> bool {
+        if self.half_width - p.y.abs() <= tol {
+            return false;
+        }
+        let (i, k) = (((p.x - self.x0) / CELL).floor(), ((p.z - self.z0) / CELL).floor());
+        if i < 0.0 || k < 0.0 || i as usize >= self.nx || k as usize >= self.nz {
+            return false;
+        }
+        let footprint = self.depth[k as usize * self.nx + i as usize];
+        if footprint <= tol {
+            return false;
+        }
+        let r = self.half_width;
+        r - (r - footprint).hypot(p.y) > tol
+    }
+
     /// The deepest footprint cell a point with `x ∈ [x_lo, x_hi]`,
     /// `z ∈ [z_lo, z_hi]` can fall in (−1 when the region misses the grid).
     fn max_depth_in(&self, x: (Real, Real), z: (Real, Real)) -> Real {
@@ -732,6 +751,22 @@ impl CompletedMug {
         })
     }
 
+    /// `depth_local(p) > tol` for `tol ≥ 0` (GDC's overlap test), the body
+    /// and the handle tried in turn and their cheap bounds first: the same
+    /// answer (tested), a square root less for most points.
+    pub fn deeper_than_local(&self, p: Vec3, tol: Real) -> bool {
+        debug_assert!(tol >= 0.0, "deeper_than_local needs tol ≥ 0, got {tol}");
+        if p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
+            return false;
+        }
+        let z = p.z + self.margin;
+        let body = z >= 0.0 && p.z <= self.height && z > tol && self.height - p.z > tol && {
+            let bin = ((p.z.max(0.0) / BIN) as usize).min(self.radius.len() - 1);
+            self.radius[bin] - p.x.hypot(p.y) > tol
+        };
+        body || self.handle.as_ref().is_some_and(|h| h.deeper_than(p, tol))
+    }
+
     /// [`Self::depth_local`] in the body and in the handle, apart.
     fn depth_by_part_local(&self, p: Vec3) -> (Real, Real) {
         if p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
@@ -837,6 +872,40 @@ mod tests {
             let (before, after) = (m.depth(p), rebased.depth(frame.inverse_transform_point(p)));
             assert!((before - after).abs() < 1e-5, "{p}: {before} vs {after}");
         }
+    }
+
+    /// The overlap test's shortcut answers as the depth does, for points in
+    /// and around a one-view model (body, handle, opening, outside) and at
+    /// the tolerances GDC uses.
+    #[test]
+    fn deeper_than_answers_as_the_depth_does() {
+        use rand::RngExt;
+        let (_, _, cloud) = cloud_off_the_axis();
+        let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+        assert!(m.has_handle());
+        let (lo, hi) = m.local_bounds();
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let (mut inside, mut handle) = (0, 0);
+        for n in 0..200_000 {
+            let p = Vec3::new(
+                rng.random_range(lo.x - 0.005..hi.x + 0.005),
+                rng.random_range(lo.y - 0.005..hi.y + 0.005),
+                rng.random_range(lo.z - 0.005..hi.z + 0.005),
+            );
+            let tol = [0.0, 0.0005, 0.002][n % 3];
+            let depth = m.depth_local(p);
+            assert_eq!(
+                m.deeper_than_local(p, tol),
+                depth > tol,
+                "{p} at tol {tol}: depth {depth}"
+            );
+            inside += usize::from(depth > tol);
+            handle += usize::from(m.depth_by_part_local(p).1 > tol);
+        }
+        assert!(
+            inside > 5_000 && handle > 500,
+            "{inside} inside, {handle} in the handle"
+        );
     }
 
     #[test]
