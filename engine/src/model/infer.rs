@@ -442,7 +442,7 @@ impl InferenceNet {
                     }
                 }
                 for (y, &xe) in dst.iter_mut().zip(x) {
-                    *y = xe + *y;
+                    *y += xe; // x + y: addition commutes bit for bit
                 }
             }
         }

@@ -242,9 +242,9 @@ impl Solid {
         (first..n).chain(0..first).find(|&f| {
             let (i, j) = (f / nb, f % nb);
             let ((ca, ha), (cb, hb)) = (boxes_a[i], boxes_b[j]);
-            // Written as the negation so that a NaN gap is tested, as in
+            // Not "apart" (> 0), so that a NaN gap is tested, as in
             // `for_each_near_pair`.
-            !(((ca - cb).abs() - (ha + hb)).max_element() > 0.0)
+            ((ca - cb).abs() - (ha + hb)).max_element().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
                 && sat_depth_exceeds(&self.parts[i], pose_a, &other.parts[j], pose_b, tol)
         })
     }
