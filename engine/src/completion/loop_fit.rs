@@ -111,11 +111,34 @@ struct CurveTable {
 const COARSE: usize = 64;
 const FINE: usize = 32;
 
+/// The basis at the table's parameters `i / (COARSE · FINE)`: it depends on
+/// the parameter alone, so it is computed once per process instead of once
+/// per sample and iteration (Cox–de Boor with its divisions was a fifth of
+/// a completion's time). The same values as [`basis`] gives, so a table is
+/// bit for bit what [`curve_at`] at each parameter gives (tested).
+fn table_basis() -> &'static [(usize, [f64; 4])] {
+    static BASIS: std::sync::OnceLock<Vec<(usize, [f64; 4])>> = std::sync::OnceLock::new();
+    BASIS.get_or_init(|| {
+        let n = COARSE * FINE;
+        (0..=n).map(|i| basis(i as f64 / n as f64)).collect()
+    })
+}
+
 impl CurveTable {
     fn new(ctrl: &[[f64; 2]]) -> CurveTable {
-        let n = COARSE * FINE;
         CurveTable {
-            samples: (0..=n).map(|i| curve_at(ctrl, i as f64 / n as f64)).collect(),
+            samples: table_basis()
+                .iter()
+                .map(|(first, w)| {
+                    // `curve_at`'s accumulation, in its order.
+                    let mut p = [0.0, 0.0];
+                    for (k, wk) in w.iter().enumerate() {
+                        p[0] += wk * ctrl[first + k][0];
+                        p[1] += wk * ctrl[first + k][1];
+                    }
+                    p
+                })
+                .collect(),
         }
     }
 
@@ -304,6 +327,25 @@ pub(super) fn fit(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_curve_table_is_the_curve_at_its_parameters_bit_for_bit() {
+        let ctrl: Vec<[f64; 2]> = (0..CONTROL_POINTS)
+            .map(|j| {
+                [
+                    (j as f64 * 0.7).sin() * 0.03,
+                    0.01 * j as f64 - 0.002 * (j * j) as f64,
+                ]
+            })
+            .collect();
+        let table = CurveTable::new(&ctrl);
+        let n = COARSE * FINE;
+        assert_eq!(table.samples.len(), n + 1);
+        for (i, got) in table.samples.iter().enumerate() {
+            let want = curve_at(&ctrl, i as f64 / n as f64);
+            assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "sample {i}");
+        }
+    }
 
     #[test]
     fn the_basis_is_a_partition_of_unity_and_clamped_at_the_ends() {

@@ -299,7 +299,10 @@ fn supported_within(points: &[Vec3], radius: Real) -> Vec<bool> {
         let c = (p / radius).floor();
         (c.x as i64, c.y as i64, c.z as i64)
     };
-    let mut grid: HashMap<(i64, i64, i64), Vec<usize>> = HashMap::new();
+    // Fx, not SipHash: the keys are our own cell indices (no untrusted
+    // hashing to defend against), and only lookups read the map, so the
+    // hasher cannot change the answer.
+    let mut grid: HashMap<(i64, i64, i64), Vec<usize>, rustc_hash::FxBuildHasher> = HashMap::default();
     for (i, p) in points.iter().enumerate() {
         grid.entry(key(*p)).or_default().push(i);
     }
@@ -354,13 +357,15 @@ fn view_direction(body: &[Vec3], radius: &dyn Fn(Real) -> Real, rim: Real) -> Op
     (mean.length() > 0.3).then(|| mean.normalize())
 }
 
-/// `q`-quantile of `v` (sorted in place); `None` when empty.
+/// `q`-quantile of `v` (reordered in place); `None` when empty.
 fn quantile(v: &mut [Real], q: Real) -> Option<Real> {
     if v.is_empty() {
         return None;
     }
-    v.sort_by(Real::total_cmp);
-    Some(v[((v.len() - 1) as Real * q).round() as usize])
+    // The element a sort would put there (a total order: equal means the
+    // same bits), without sorting the rest.
+    let at = ((v.len() - 1) as Real * q).round() as usize;
+    Some(*v.select_nth_unstable_by(at, Real::total_cmp).1)
 }
 
 impl CompletedMug {
@@ -906,6 +911,26 @@ mod tests {
             inside > 5_000 && handle > 500,
             "{inside} inside, {handle} in the handle"
         );
+    }
+
+    #[test]
+    fn the_quantile_is_the_sorted_element() {
+        use rand::RngExt;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for n in 1..60 {
+            // Few distinct values: ties, and −0 beside +0.
+            let v: Vec<Real> = (0..n)
+                .map(|_| [-0.0, 0.0, 1.0, -2.5, 3.0][rng.random_range(0..5)] * rng.random_range(1..3) as Real)
+                .collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(Real::total_cmp);
+            for q in [0.0, 0.5, 0.9, 0.95, 0.99, 1.0] {
+                let want = sorted[((n - 1) as Real * q).round() as usize];
+                let got = quantile(&mut v.clone(), q).unwrap();
+                assert_eq!(got.to_bits(), want.to_bits(), "n {n}, q {q}");
+            }
+        }
+        assert_eq!(quantile(&mut [], 0.5), None);
     }
 
     #[test]
