@@ -231,8 +231,7 @@ impl MugModel {
             return Some(first.min(n.saturating_sub(1)));
         }
         let to_mug = compose(&mug.to_local(), &p.inverse());
-        let first = if n == 0 { 0 } else { first % n };
-        (first..n).chain(0..first).find(|&c| {
+        crate::scene::solid::wrapping_from(first, n).find(|&c| {
             let chunk = &rack.surface[c];
             mug.may_be_deeper(to_mug.transform_point(chunk.centre), chunk.radius, tol)
                 && chunk

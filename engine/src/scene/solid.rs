@@ -238,8 +238,7 @@ impl Solid {
         }
         let boxes_a: Vec<(Vec3, Vec3)> = self.parts.iter().map(|p| p.world_box(pose_a)).collect();
         let boxes_b: Vec<(Vec3, Vec3)> = other.parts.iter().map(|p| p.world_box(pose_b)).collect();
-        let first = first % n;
-        (first..n).chain(0..first).find(|&f| {
+        wrapping_from(first, n).find(|&f| {
             let (i, j) = (f / nb, f % nb);
             let ((ca, ha), (cb, hb)) = (boxes_a[i], boxes_b[j]);
             // Not "apart" (> 0), so that a NaN gap is tested, as in
@@ -277,6 +276,13 @@ impl Solid {
     pub fn voxelize(&self, cell: Real) -> VoxelGrid {
         VoxelGrid::from_solid(self, cell)
     }
+}
+
+/// Every index below `n`, from `first % n` on and wrapping round (none when
+/// `n` is 0): the order of an overlap test that starts at a hint.
+pub(crate) fn wrapping_from(first: usize, n: usize) -> impl Iterator<Item = usize> {
+    let first = if n == 0 { 0 } else { first % n };
+    (first..n).chain(0..first)
 }
 
 /// Penetration depth of two placed convex parts by the separating-axis theorem:
@@ -682,15 +688,21 @@ mod tests {
         depth
     }
 
-    #[test]
-    fn the_vectorised_sat_equals_the_plain_folds() {
+    /// A training mug at `poses` random poses around the first hook of
+    /// standard rack `rack` — deep in it, grazing it, clear of it — and
+    /// `visit(mug part, mug pose, rack part)` for every part pair at each.
+    fn part_pairs_around_the_first_hook(
+        rack: usize,
+        seed: u64,
+        poses: usize,
+        mut visit: impl FnMut(&ConvexPart, &Pose, &ConvexPart),
+    ) {
         use crate::scene::library::generate_mug;
         use rand::{RngExt, SeedableRng};
         let mug = generate_mug(2024, crate::scene::mug::MugSplit::Train, 0).unwrap();
-        let rack = crate::scene::Rack::generate(&crate::scene::rack::standard_racks()[2]).unwrap();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let mut overlapping = 0;
-        for _ in 0..300 {
+        let rack = crate::scene::Rack::generate(&crate::scene::rack::standard_racks()[rack]).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..poses {
             let (at, _) = rack.hooks[0].point_at(rng.random_range(0.2..1.0));
             let p = pose(
                 crate::geometry::random_rotation(&mut rng),
@@ -698,47 +710,40 @@ mod tests {
             );
             for pa in &mug.solid.parts {
                 for pb in &rack.solid.parts {
-                    let want = sat_depth_by_folds(pa, &p, pb, &Pose::IDENTITY);
-                    let got = sat_depth(pa, &p, pb, &Pose::IDENTITY);
-                    // Equal values (a zero may differ in sign: min(−0, +0) is either).
-                    assert!(got == want, "{got} vs {want}");
-                    overlapping += usize::from(want > 0.0);
+                    visit(pa, &p, pb);
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_vectorised_sat_equals_the_plain_folds() {
+        let mut overlapping = 0;
+        part_pairs_around_the_first_hook(2, 9, 300, |pa, p, pb| {
+            let want = sat_depth_by_folds(pa, p, pb, &Pose::IDENTITY);
+            let got = sat_depth(pa, p, pb, &Pose::IDENTITY);
+            // Equal values (a zero may differ in sign: min(−0, +0) is either).
+            assert!(got == want, "{got} vs {want}");
+            overlapping += usize::from(want > 0.0);
+        });
         assert!(overlapping > 100, "{overlapping} overlapping pairs");
     }
 
     #[test]
     fn the_early_exit_overlap_test_answers_as_the_full_depth_does() {
-        use crate::scene::library::generate_mug;
-        use rand::{RngExt, SeedableRng};
-        let mug = generate_mug(2024, crate::scene::mug::MugSplit::Train, 0).unwrap();
-        let rack = crate::scene::Rack::generate(&crate::scene::rack::standard_racks()[0]).unwrap();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let (mut pairs, mut hits) = (0, 0);
-        for _ in 0..500 {
-            // Mug poses around the first hook: deep in it, grazing it, clear of it.
-            let (at, _) = rack.hooks[0].point_at(rng.random_range(0.2..1.0));
-            let p = pose(
-                crate::geometry::random_rotation(&mut rng),
-                at + crate::geometry::random_unit_vector(&mut rng) * rng.random_range(0.0..0.08),
-            );
-            for pa in &mug.solid.parts {
-                for pb in &rack.solid.parts {
-                    let depth = sat_depth(pa, &p, pb, &Pose::IDENTITY);
-                    for tol in [-0.001, 0.0, 0.0005, 0.002] {
-                        assert_eq!(
-                            sat_depth_exceeds(pa, &p, pb, &Pose::IDENTITY, tol),
-                            depth > tol,
-                            "tol {tol}, depth {depth}"
-                        );
-                    }
-                    pairs += 1;
-                    hits += usize::from(depth > 0.0005);
-                }
+        part_pairs_around_the_first_hook(0, 7, 500, |pa, p, pb| {
+            let depth = sat_depth(pa, p, pb, &Pose::IDENTITY);
+            for tol in [-0.001, 0.0, 0.0005, 0.002] {
+                assert_eq!(
+                    sat_depth_exceeds(pa, p, pb, &Pose::IDENTITY, tol),
+                    depth > tol,
+                    "tol {tol}, depth {depth}"
+                );
             }
-        }
+            pairs += 1;
+            hits += usize::from(depth > 0.0005);
+        });
         assert!(hits > 100 && hits < pairs, "{hits} of {pairs} pairs overlap");
     }
 
