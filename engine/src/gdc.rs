@@ -156,11 +156,12 @@ impl MugModel {
     }
 
     /// Deepest rack surface sample inside the completed mug at `p` (rack
-    /// frame), stopping once one exceeds `stop`; a chunk of samples whose
-    /// bounding ball cannot hold a point deeper than the deepest so far is
-    /// skipped ([`CompletedMug::may_be_deeper`]), which leaves the result bit
-    /// for bit that of testing every sample.
-    fn completed_depth(mug: &CompletedMug, p: &Pose, rack: &Rack, stop: Real) -> Real {
+    /// frame); a chunk of samples whose bounding ball cannot hold a point
+    /// deeper than the deepest so far is skipped
+    /// ([`CompletedMug::may_be_deeper`]), which leaves the result bit for bit
+    /// that of testing every sample. (Whether the depth exceeds a tolerance
+    /// is [`MugModel::completed_overlap`]'s question, answered with an early stop.)
+    fn completed_depth(mug: &CompletedMug, p: &Pose, rack: &Rack) -> Real {
         let to_mug = compose(&mug.to_local(), &p.inverse());
         let mut deepest: Real = 0.0;
         for chunk in &rack.surface {
@@ -172,9 +173,6 @@ impl MugModel {
                 let d = mug.depth_local(to_mug.transform_point(*s));
                 if d > deepest {
                     deepest = d;
-                    if deepest > stop {
-                        return deepest;
-                    }
                 }
             }
         }
@@ -188,7 +186,7 @@ impl MugModel {
             MugModel::Known { solid, .. } => solid
                 .penetration(p, &rack.solid, &Pose::IDENTITY)
                 .map_or(0.0, |x| x.depth),
-            MugModel::Completed { mug, .. } => Self::completed_depth(mug, p, rack, Real::INFINITY),
+            MugModel::Completed { mug, .. } => Self::completed_depth(mug, p, rack),
         }
     }
 
@@ -216,8 +214,8 @@ impl MugModel {
     /// The chunk of the rack's surface samples, tested from `first` on and
     /// wrapping round, that holds a sample deeper than `tol` inside the
     /// completed mug at `p`. The same answer as
-    /// `completed_depth(.., tol) > tol`: a chunk is skipped only when its
-    /// ball cannot hold a point deeper than `tol` (from 0, the depths
+    /// `completed_depth(..) > tol`: a chunk is skipped only when its ball
+    /// cannot hold a point deeper than `tol` (from 0, the depth
     /// `completed_depth` starts at, the answer is "overlapping" at once).
     fn completed_overlap(
         mug: &CompletedMug,
@@ -766,8 +764,9 @@ mod tests {
     /// Skipping chunks by [`CompletedMug::may_be_deeper`] returns bit for bit
     /// what testing every chunk in the mug's box returns (the loop before the
     /// skip existed), on 10⁴ poses around the hooks — hung, shifted, tilted and
-    /// random — for a whole-surface and a one-view model, with and without the
-    /// early stop.
+    /// random — for a whole-surface and a one-view model; and the overlap
+    /// test, started at a random chunk, answers as the early-stopping loop
+    /// of old does.
     #[test]
     fn skipping_chunks_leaves_the_completed_depth_unchanged() {
         use rand::RngExt;
@@ -836,8 +835,9 @@ mod tests {
                 );
                 let stop = if n % 2 == 0 { 0.0005 } else { Real::INFINITY };
                 let want = reference(&m, &p, stop);
-                let got = MugModel::completed_depth(&m, &p, &rack, stop);
-                assert_eq!(got.to_bits(), want.to_bits(), "pose {n}: {got} vs {want}");
+                let full = reference(&m, &p, Real::INFINITY);
+                let got = MugModel::completed_depth(&m, &p, &rack);
+                assert_eq!(got.to_bits(), full.to_bits(), "pose {n}: {got} vs {full}");
                 if stop < Real::INFINITY {
                     // The overlap test, started at any chunk, answers as the depth does.
                     let first = rng.random_range(0..rack.surface.len());
