@@ -3,7 +3,9 @@
 //!
 //! A request is loaned from shared memory, the cloud is written into it in
 //! place, the daemon is woken through its event service, and the client
-//! sleeps on its own listener until the daemon wakes it (no busy polling).
+//! sleeps on its own listener until the daemon wakes it; only a client whose
+//! recent answers came back within microseconds spins briefly first
+//! ([`spin_window`]). The answer is read where it lies in shared memory.
 
 use std::time::{Duration, Instant};
 
@@ -22,6 +24,7 @@ use crate::transport::{ClientConfig, ClientError, transport};
 
 type Svc = ipc::Service;
 pub(crate) type Pending = PendingResponse<Svc, [Point], RequestHeader, GoalResponse, ()>;
+type Response = iceoryx2::response::Response<Svc, GoalResponse, ()>;
 pub(crate) type Request = RequestMut<Svc, [Point], RequestHeader, GoalResponse, ()>;
 pub(crate) type UninitRequest = iceoryx2::request_mut_uninit::RequestMutUninit<
     Svc,
@@ -175,25 +178,36 @@ impl LocalLink {
     /// Polls briefly when this client's answers come back within
     /// microseconds ([`spin_window`]), then sleeps on the listener until the
     /// answer arrives, the daemon goes away or the timeout passes.
-    pub(crate) fn wait(
+    ///
+    /// `read` takes the answer where it lies in shared memory: a planning
+    /// client reads only the candidates sent, instead of copying the whole
+    /// 4 KiB response (a third of the client's time in a round trip).
+    pub(crate) fn wait<T>(
         &self,
         pending: &Pending,
         request_id: u64,
         start: Instant,
-    ) -> Result<GoalResponse, ClientError> {
+        read: impl FnOnce(&GoalResponse) -> T,
+    ) -> Result<T, ClientError> {
+        let r = self.receive(pending, request_id, start)?;
+        Ok(read(r.payload()))
+    }
+
+    /// The answer to `request_id`, still in shared memory.
+    fn receive(&self, pending: &Pending, request_id: u64, start: Instant) -> Result<Response, ClientError> {
         // How often a sleeping client checks that the daemon still lives.
         const LIVENESS: Duration = Duration::from_millis(100);
-        let ours = |pending: &Pending| -> Result<Option<GoalResponse>, ClientError> {
+        let ours = |pending: &Pending| -> Result<Option<Response>, ClientError> {
             while let Some(r) = pending.receive().map_err(transport("receiving"))? {
                 // An answer meant for a dead client whose connection slot this
                 // client inherited can arrive here; the id tells them apart.
                 if r.payload().request_id == request_id {
-                    return Ok(Some(*r.payload()));
+                    return Ok(Some(r));
                 }
             }
             Ok(None)
         };
-        let answered = |r: GoalResponse| {
+        let answered = |r: Response| {
             let rtt = start.elapsed().as_secs_f64() * 1e6;
             let old = self.recent_rtt_us.get();
             self.recent_rtt_us.set(if old.is_finite() {

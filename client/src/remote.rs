@@ -142,12 +142,13 @@ impl ZenohLink {
 
     /// Blocks until the gateway's answer to `request_id`, the timeout, or
     /// the query's end without an answer (no gateway on the key any more).
-    pub(crate) fn wait(
+    pub(crate) fn wait<T>(
         &self,
         pending: &Pending,
         request_id: u64,
         start: Instant,
-    ) -> Result<GoalResponse, ClientError> {
+        read: impl FnOnce(&GoalResponse) -> T,
+    ) -> Result<T, ClientError> {
         let deadline = start + self.timeout;
         // Zenoh's own query timeout has our length: a query that ends (or
         // answers with an error) this close to our deadline timed out.
@@ -167,7 +168,7 @@ impl ZenohLink {
                             }
                         })?;
                         if response.request_id == request_id {
-                            return Ok(response);
+                            return Ok(read(&response));
                         }
                     }
                     // Zenoh ends a query that outlived its timeout with an

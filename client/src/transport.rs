@@ -214,7 +214,11 @@ impl InFlight {
 
     /// Blocks (sleeping) until the answer arrives or the client's timeout passes.
     pub fn wait(self, client: &Client) -> Result<GoalAnswer, ClientError> {
-        let response = client.wait_response(&self)?;
+        client.wait_response(&self, |response| self.answer(client, response))?
+    }
+
+    /// The answer, or the error, that `response` carries.
+    fn answer(&self, client: &Client, response: &GoalResponse) -> Result<GoalAnswer, ClientError> {
         let round_trip_us = self.start.elapsed().as_micros() as u64;
         if response.version != WIRE_VERSION {
             return Err(ClientError::VersionMismatch {
@@ -224,7 +228,7 @@ impl InFlight {
         }
         let request_id = self.request_id;
         match response.status() {
-            Some(Status::Ok) => Ok(GoalAnswer::from_wire(&response, round_trip_us)),
+            Some(Status::Ok) => Ok(GoalAnswer::from_wire(response, round_trip_us)),
             Some(Status::Busy) => Err(ClientError::Busy {
                 message: response.message().to_string(),
             }),
@@ -399,7 +403,7 @@ impl Client {
             #[cfg(feature = "zenoh")]
             Link::Zenoh(link) => Self::send_zenoh(link, &header, cloud)?,
         };
-        self.wait_response(&inflight)
+        self.wait_response(&inflight, |r| *r)
     }
 
     fn checked_header(&self, query: &GoalQuery, cloud: &[Point]) -> Result<RequestHeader, ClientError> {
@@ -448,11 +452,20 @@ impl Client {
         })
     }
 
-    fn wait_response(&self, inflight: &InFlight) -> Result<GoalResponse, ClientError> {
+    /// Waits for `inflight`'s answer and hands it to `read` where it lies.
+    fn wait_response<T>(
+        &self,
+        inflight: &InFlight,
+        read: impl FnOnce(&GoalResponse) -> T,
+    ) -> Result<T, ClientError> {
         match (&self.link, &inflight.pending) {
-            (Link::Local(link), PendingAnswer::Local(p)) => link.wait(p, inflight.request_id, inflight.start),
+            (Link::Local(link), PendingAnswer::Local(p)) => {
+                link.wait(p, inflight.request_id, inflight.start, read)
+            }
             #[cfg(feature = "zenoh")]
-            (Link::Zenoh(link), PendingAnswer::Zenoh(p)) => link.wait(p, inflight.request_id, inflight.start),
+            (Link::Zenoh(link), PendingAnswer::Zenoh(p)) => {
+                link.wait(p, inflight.request_id, inflight.start, read)
+            }
             #[cfg(feature = "zenoh")]
             _ => Err(RequestError {
                 status: Status::BadParameter,

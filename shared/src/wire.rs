@@ -403,6 +403,94 @@ pub fn check_workspace(
     Ok(())
 }
 
+/// What one pass over a cloud learns, with no early exit so that it runs
+/// in SIMD lanes: whether every coordinate is within ±[`limits::MAX_COORDINATE_M`]
+/// (a NaN fails that comparison, so `within` also means finite), and the
+/// per-axis bounds (meaningful only when `within`).
+#[derive(Debug, Clone, Copy)]
+struct CloudBounds {
+    within: bool,
+    lo: Point,
+    hi: Point,
+}
+
+impl CloudBounds {
+    /// Eight points (24 coordinates) per step: lane `j` holds axis `j % 3`,
+    /// so the lanes fold to the three axes at the end. `if v < lo` (not
+    /// `f32::min`) is a plain SIMD min; the order of a min does not change
+    /// its value for non-NaN inputs, and a NaN clears `within`.
+    fn of(cloud: &[Point]) -> CloudBounds {
+        use limits::MAX_COORDINATE_M as COORD;
+        const LANES: usize = 24;
+        let flat = cloud.as_flattened();
+        let mut lo = [f32::INFINITY; LANES];
+        let mut hi = [f32::NEG_INFINITY; LANES];
+        let mut within = [true; LANES];
+        let chunks = flat.chunks_exact(LANES);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for j in 0..LANES {
+                let v = c[j];
+                within[j] &= v.abs() <= COORD;
+                lo[j] = if v < lo[j] { v } else { lo[j] };
+                hi[j] = if v > hi[j] { v } else { hi[j] };
+            }
+        }
+        for (j, &v) in tail.iter().enumerate() {
+            within[j] &= v.abs() <= COORD;
+            lo[j] = if v < lo[j] { v } else { lo[j] };
+            hi[j] = if v > hi[j] { v } else { hi[j] };
+        }
+        let mut b = CloudBounds {
+            within: within.iter().all(|&w| w),
+            lo: [f32::INFINITY; 3],
+            hi: [f32::NEG_INFINITY; 3],
+        };
+        for j in 0..LANES {
+            let a = j % 3;
+            b.lo[a] = if lo[j] < b.lo[a] { lo[j] } else { b.lo[a] };
+            b.hi[a] = if hi[j] > b.hi[a] { hi[j] } else { b.hi[a] };
+        }
+        b
+    }
+
+    /// Whether [`check_workspace`] passes this cloud, decided from the
+    /// bounds alone; `false` means "not sure", never "fails". Every point
+    /// lies in the box, and rounding is monotone, so no point's distance to
+    /// the mug origin (computed as `check_workspace` computes it) exceeds
+    /// that of the box's farthest corner.
+    fn surely_in_workspace(&self, rack_pose: &PoseWire, mug_pose: Option<&PoseWire>) -> bool {
+        use limits::{MAX_CLOUD_EXTENT_M as EXTENT, MAX_COORDINATE_M as COORD};
+        let pose_ok = |p: &PoseWire| p[..3].iter().all(|v| v.abs() <= COORD);
+        if !self.within || !pose_ok(rack_pose) || !mug_pose.is_none_or(pose_ok) {
+            return false;
+        }
+        if (0..3).any(|a| self.hi[a] - self.lo[a] > EXTENT) {
+            return false;
+        }
+        mug_pose.is_none_or(|o| {
+            let far = |a: usize| (self.lo[a] - o[a]).abs().max((self.hi[a] - o[a]).abs());
+            let d2: f32 = (0..3).map(|a| far(a) * far(a)).sum();
+            d2 <= EXTENT * EXTENT
+        })
+    }
+}
+
+/// [`check_workspace`] on a slice, with the same answer and message: one
+/// lane pass ([`CloudBounds`]) settles the usual, valid request; only a
+/// cloud it cannot clear is walked point by point for the message.
+fn check_cloud_workspace(
+    cloud: &[Point],
+    bounds: &CloudBounds,
+    rack_pose: &PoseWire,
+    mug_pose: Option<&PoseWire>,
+) -> Result<(), WireError> {
+    if bounds.surely_in_workspace(rack_pose, mug_pose) {
+        return Ok(());
+    }
+    check_workspace(cloud.iter().copied(), rack_pose, mug_pose)
+}
+
 /// Checks a pose on the wire: finite, unit quaternion (±[`limits::UNIT_QUATERNION_TOL`]).
 pub fn check_pose(what: &str, p: &PoseWire) -> Result<(), WireError> {
     if let Some(i) = p.iter().position(|v| !v.is_finite()) {
@@ -547,7 +635,12 @@ impl RequestHeader {
                 format!("{n} points, at least {}", limits::MIN_POINTS),
             );
         }
-        if let Some(i) = cloud.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+        // One lane pass serves the finite check and the workspace bound; the
+        // point-by-point scans run only for a cloud it does not clear.
+        let bounds = CloudBounds::of(cloud);
+        if !bounds.within
+            && let Some(i) = cloud.iter().position(|p| p.iter().any(|v| !v.is_finite()))
+        {
             return wire_err(Status::NonFinite, format!("cloud point {i} is {:?}", cloud[i]));
         }
         check_pose("rack_pose", &self.rack_pose)?;
@@ -557,7 +650,7 @@ impl RequestHeader {
         } else {
             None
         };
-        check_workspace(cloud.iter().copied(), &self.rack_pose, mug_pose.as_ref())?;
+        check_cloud_workspace(cloud, &bounds, &self.rack_pose, mug_pose.as_ref())?;
         let rack = id_field("rack", &self.rack, self.rack_len as usize)?;
         let known_mug = if self.flags & flags::KNOWN_MUG != 0 {
             Some(id_field("mug", &self.mug, self.mug_len as usize)?)
@@ -830,6 +923,89 @@ mod tests {
         let mut h = h0;
         h.mug_pose[0] = 99.7;
         assert!(h.decode(&c, limits::MAX_POINTS).is_ok());
+    }
+
+    /// The lane pass must not change a single answer or message: clouds
+    /// drawn around the workspace's edges (coordinates at ±100 m and one ulp
+    /// beyond, spans and mug distances at about 1 m, NaN and infinities)
+    /// get from `decode`'s path exactly what the point-by-point check gives.
+    #[test]
+    fn the_lane_pass_answers_as_the_point_by_point_check() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let edge = [
+            100.0f32,
+            100.0f32.next_up(),
+            -100.0,
+            (-100.0f32).next_down(),
+            f32::NAN,
+            f32::INFINITY,
+        ];
+        let (mut fast_ok, mut slow_paths) = (0, 0);
+        for case in 0..4000 {
+            let n = 1 + (next() * 60.0) as usize;
+            let centre = [(next() - 0.5) as f32 * 200.0, (next() - 0.5) as f32 * 4.0, 0.3];
+            let spread = [0.05, 0.5, 0.999, 1.0, 1.001, 2.0][case % 6] as f32;
+            let mut cloud: Vec<Point> = (0..n)
+                .map(|_| std::array::from_fn(|a| centre[a] + (next() - 0.5) as f32 * spread))
+                .collect();
+            if case % 5 == 0 {
+                let i = (next() * n as f64) as usize % n;
+                cloud[i][case % 3] = edge[(case / 5) % edge.len()];
+            }
+            let rack = [0.0, 0.0, (next() * 120.0) as f32, 1.0, 0.0, 0.0, 0.0];
+            let mug = [
+                centre[0] + (next() - 0.5) as f32 * spread * 1.5,
+                centre[1],
+                centre[2] + (next() - 0.5) as f32 * spread * 1.5,
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+            ];
+            let mut mug = mug;
+            let eps = (next() - 0.5) as f32 * 4e-6;
+            let a = case % 3;
+            if case % 7 == 1 {
+                // A span within a few ulps of the bound.
+                cloud[n - 1][a] = cloud[0][a] + limits::MAX_CLOUD_EXTENT_M * (1.0 + eps);
+            } else if case % 7 == 3 {
+                // One point within a few ulps of the distance bound, the rest near it.
+                for p in cloud.iter_mut() {
+                    *p = std::array::from_fn(|b| centre[b] + (next() - 0.5) as f32 * 1e-4);
+                }
+                mug[a] = cloud[0][a] - limits::MAX_CLOUD_EXTENT_M * (1.0 + eps);
+            }
+            let bounds = CloudBounds::of(&cloud);
+            let finite = cloud.iter().all(|p| p.iter().all(|v| v.is_finite()));
+            assert!(
+                finite || !bounds.within,
+                "case {case}: a non-finite point passed the lanes"
+            );
+            if !finite {
+                continue;
+            }
+            for mug_pose in [None, Some(&mug)] {
+                let lanes = check_cloud_workspace(&cloud, &bounds, &rack, mug_pose);
+                let plain = check_workspace(cloud.iter().copied(), &rack, mug_pose);
+                assert_eq!(lanes, plain, "case {case}, mug pose {mug_pose:?}");
+                if bounds.surely_in_workspace(&rack, mug_pose) {
+                    fast_ok += 1;
+                } else {
+                    slow_paths += 1;
+                }
+            }
+        }
+        // Both ways through the check were exercised.
+        assert!(
+            fast_ok > 1000 && slow_paths > 1000,
+            "{fast_ok} fast, {slow_paths} slow"
+        );
     }
 
     #[test]
