@@ -297,7 +297,40 @@ pub fn sat_depth(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose) -
 /// minimum over axes, so it cannot rise above `tol` again, and the answer is
 /// that of the full test, bit for bit (tested on random part pairs).
 pub fn sat_depth_exceeds(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose, tol: Real) -> bool {
-    sat_walk(a, pose_a, b, pose_b, tol) > tol
+    // The bound holds for a depth ≥ 0 only: a point outside a part by e
+    // passes all its planes grown by e, a region wider than e at its corners.
+    (tol >= 0.0 && deeply_inside(a, pose_a, b, pose_b, tol + CERTAIN_BY))
+        || sat_walk(a, pose_a, b, pose_b, tol) > tol
+}
+
+/// How far beyond the tolerance [`deeply_inside`]'s bound must reach before
+/// it answers for the separating-axis test: the two are computed along
+/// different axes in f32, so their roundings (≲ 10⁻⁶ m at a metre from the
+/// origin) must not decide a pose the full test would call the other way.
+const CERTAIN_BY: Real = 1e-4;
+
+/// Whether a point of one part lies deeper than `above` (≥ 0) inside the
+/// other: then so does the separating-axis depth. A point `p` at depth `d` inside a
+/// convex part (its distance to the nearest face plane) has the ball of
+/// radius `d` about it inside the part, so along any axis the other part's
+/// projection, which holds `p`'s, overlaps it by at least `d` on both sides.
+/// The points tried are each part's hull vertices: a deeply sunk pose — the
+/// correction loop's common case, where the full test must try every axis to
+/// confirm the overlap — usually has one, and they cost one plane test
+/// each until the first plane they are outside of.
+fn deeply_inside(a: &ConvexPart, pose_a: &Pose, b: &ConvexPart, pose_b: &Pose, above: Real) -> bool {
+    let inside = |of: &ConvexPart, pose_of: &Pose, into: &ConvexPart, pose_into: &Pose| {
+        let to_into = pose_into.inverse() * *pose_of;
+        of.points.iter().any(|&p| {
+            let q = to_into.transform_point(p);
+            (q - into.centre)
+                .abs()
+                .cmple(into.half - Vec3::splat(above))
+                .all()
+                && into.planes.iter().all(|&(n, d)| d - n.dot(q) > above)
+        })
+    };
+    inside(a, pose_a, b, pose_b) || inside(b, pose_b, a, pose_a)
 }
 
 /// [`sat_depth`]'s axis loop, also stopping once the running minimum is at or
@@ -729,9 +762,52 @@ mod tests {
         assert!(overlapping > 100, "{overlapping} overlapping pairs");
     }
 
+    /// [`deeply_inside`]'s claim, apart from its slack: a hull vertex at
+    /// depth `d` inside the other part puts the separating-axis depth at `d`
+    /// or more (to f32 rounding, far below [`CERTAIN_BY`]), on pairs deep in
+    /// the rod, grazing it and clear of it.
+    #[test]
+    fn a_vertex_deep_inside_bounds_the_sat_depth_from_below() {
+        let depth_in = |q: Vec3, into: &ConvexPart| {
+            into.planes
+                .iter()
+                .map(|&(n, d)| d - n.dot(q))
+                .fold(Real::INFINITY, Real::min)
+        };
+        let (mut inside, mut worst) = (0, Real::INFINITY);
+        part_pairs_around_the_first_hook(1, 11, 400, |pa, p, pb| {
+            let vertex_depth = pa
+                .points
+                .iter()
+                .map(|&v| depth_in(p.transform_point(v), pb))
+                .chain(
+                    pb.points
+                        .iter()
+                        .map(|&v| depth_in(p.inverse_transform_point(v), pa)),
+                )
+                .fold(Real::NEG_INFINITY, Real::max);
+            if vertex_depth > 0.0 {
+                inside += 1;
+                let sat = sat_depth(pa, p, pb, &Pose::IDENTITY);
+                worst = worst.min(sat - vertex_depth);
+                assert!(
+                    sat >= vertex_depth - 1e-6,
+                    "SAT {sat} below a vertex {vertex_depth} deep"
+                );
+                // And the shortcut agrees with its own bound.
+                assert!(
+                    deeply_inside(pa, p, pb, &Pose::IDENTITY, vertex_depth * 0.5),
+                    "a vertex {vertex_depth} deep was not found"
+                );
+            }
+        });
+        assert!(inside > 100, "{inside} pairs with a vertex inside");
+        assert!(worst > -1e-6, "{worst}");
+    }
+
     #[test]
     fn the_early_exit_overlap_test_answers_as_the_full_depth_does() {
-        let (mut pairs, mut hits) = (0, 0);
+        let (mut pairs, mut hits, mut by_vertex) = (0, 0, 0);
         part_pairs_around_the_first_hook(0, 7, 500, |pa, p, pb| {
             let depth = sat_depth(pa, p, pb, &Pose::IDENTITY);
             for tol in [-0.001, 0.0, 0.0005, 0.002] {
@@ -743,8 +819,14 @@ mod tests {
             }
             pairs += 1;
             hits += usize::from(depth > 0.0005);
+            by_vertex += usize::from(deeply_inside(pa, p, pb, &Pose::IDENTITY, 0.0005 + CERTAIN_BY));
         });
         assert!(hits > 100 && hits < pairs, "{hits} of {pairs} pairs overlap");
+        // Both ways of answering were taken: the vertex bound and the axes.
+        assert!(
+            by_vertex > 20 && by_vertex < hits,
+            "{by_vertex} of {hits} decided by a vertex"
+        );
     }
 
     #[test]
