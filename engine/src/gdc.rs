@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::completion::CompletedMug;
-use crate::geometry::{Pose, Real, Vec3, compose};
+use crate::geometry::{Mat3, Pose, Real, Vec3, compose};
 use crate::scene::solid::Solid;
 use crate::scene::{Mug, Rack};
 use crate::schedule::ScheduleError;
@@ -229,16 +229,43 @@ impl MugModel {
             return Some(first.min(n.saturating_sub(1)));
         }
         let to_mug = compose(&mug.to_local(), &p.inverse());
-        crate::scene::solid::wrapping_from(first, n).find(|&c| {
-            let chunk = &rack.surface[c];
-            mug.may_be_deeper(to_mug.transform_point(chunk.centre), chunk.radius, tol)
-                && chunk
-                    .points
-                    .iter()
-                    .any(|s| mug.deeper_than_local(to_mug.transform_point(*s), tol))
+        // Only chunks with a sample inside the model's box can hold one
+        // deeper than `tol` (≥ 0): the rack's chunk grid marks those near the
+        // box in the rack frame (its rotated corners' bounds); the rest are
+        // skipped without a visit, in the same order as before.
+        let (lo, hi) = mug.local_bounds();
+        let from_mug = to_mug.inverse();
+        let r = Mat3::from_quat(from_mug.rotation);
+        let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
+        thread_local! {
+            static NEAR: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
+        NEAR.with_borrow_mut(|near| {
+            rack.surface_grid.near_box(
+                from_mug.transform_point((lo + hi) * 0.5),
+                abs * ((hi - lo) * 0.5),
+                GRID_SLACK,
+                near,
+            );
+            crate::scene::solid::wrapping_from(first, n).find(|&c| {
+                if near[c / 64] >> (c % 64) & 1 == 0 {
+                    return false;
+                }
+                let chunk = &rack.surface[c];
+                mug.may_be_deeper(to_mug.transform_point(chunk.centre), chunk.radius, tol)
+                    && chunk
+                        .points
+                        .iter()
+                        .any(|s| mug.deeper_than_local(to_mug.transform_point(*s), tol))
+            })
         })
     }
 }
+
+/// How much wider than the completed model's box (m) the chunks its
+/// overlap test visits reach: the box is taken to the rack frame and the
+/// samples to the model's, each rounded in f32 (≲ 10⁻⁶ m).
+const GRID_SLACK: Real = 1e-4;
 
 /// One corrected, scored candidate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -859,6 +886,39 @@ mod tests {
 
     /// The known solid's overlap test, started at any part pair, answers as
     /// the full penetration depth does, and names a pair that overlaps.
+    /// The chunk grid never leaves out a chunk with a sample in the box it
+    /// is asked about (boxes of every size about the rack, turned and not),
+    /// and it does leave chunks out: the overlap test's skips are safe and
+    /// they happen.
+    #[test]
+    fn the_chunk_grid_marks_every_chunk_with_a_sample_in_the_box() {
+        use rand::RngExt;
+        let (_, rack) = fixture();
+        let (lo, hi) = rack.solid.bounds();
+        let mut rng = ChaCha8Rng::seed_from_u64(41);
+        let mut bits = Vec::new();
+        let (mut inside, mut left_out) = (0, 0);
+        for n in 0..600 {
+            let centre = lo + (hi - lo) * Vec3::new(rng.random(), rng.random(), rng.random());
+            let half = Vec3::new(rng.random(), rng.random(), rng.random()) * [0.01, 0.05, 0.12][n % 3];
+            rack.surface_grid.near_box(centre, half, 0.0, &mut bits);
+            for (c, chunk) in rack.surface.iter().enumerate() {
+                let marked = bits[c / 64] >> (c % 64) & 1 == 1;
+                let has_sample_in = chunk.points.iter().any(|p| (*p - centre).abs().cmple(half).all());
+                assert!(
+                    marked || !has_sample_in,
+                    "box {n}: chunk {c} has a sample inside but is not marked"
+                );
+                inside += usize::from(has_sample_in);
+                left_out += usize::from(!marked);
+            }
+        }
+        assert!(
+            inside > 1_000 && left_out > 100_000,
+            "{inside} chunks in boxes, {left_out} left out"
+        );
+    }
+
     #[test]
     fn the_known_overlap_test_answers_alike_from_any_pair() {
         use rand::RngExt;

@@ -225,6 +225,9 @@ pub struct Rack {
     /// apart, grouped into chunks of [`SURFACE_CHUNK`]-sized cells: what an
     /// unknown mug's completed model is tested against ([`crate::completion`]).
     pub surface: Vec<SurfaceChunk>,
+    /// The chunks of `surface` by where their centres lie, so that a test
+    /// can skip the chunks far from a box without visiting each.
+    pub surface_grid: ChunkGrid,
 }
 
 /// Edge of the cells that group a rack's surface samples (m): a test visits
@@ -239,6 +242,99 @@ pub struct SurfaceChunk {
     pub centre: Vec3,
     pub radius: Real,
     pub points: Vec<Vec3>,
+}
+
+/// Edge of [`ChunkGrid`]'s cells (m): a few chunks across.
+const CHUNK_GRID_CELL: Real = 0.024;
+
+/// An index of a rack's surface chunks by the cell of a uniform grid their
+/// centre lies in (compressed rows: the chunks of cell `c` are
+/// `ids[start[c]..start[c + 1]]`).
+#[derive(Debug, Clone, Default)]
+pub struct ChunkGrid {
+    lo: Vec3,
+    dims: [usize; 3],
+    start: Vec<u32>,
+    ids: Vec<u32>,
+    /// The largest chunk radius: a chunk whose centre is farther than this
+    /// from a box has no sample in it.
+    reach: Real,
+    chunks: usize,
+}
+
+impl ChunkGrid {
+    fn of(chunks: &[SurfaceChunk]) -> ChunkGrid {
+        if chunks.is_empty() {
+            return ChunkGrid::default();
+        }
+        let (lo, hi) = chunks.iter().fold(
+            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+            |(lo, hi), c| (lo.min(c.centre), hi.max(c.centre)),
+        );
+        let dims = ((hi - lo) / CHUNK_GRID_CELL)
+            .floor()
+            .to_array()
+            .map(|d| d as usize + 1);
+        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); dims[0] * dims[1] * dims[2]];
+        for (i, c) in chunks.iter().enumerate() {
+            let [x, y, z] = Self::cell_of(lo, dims, c.centre);
+            cells[(z * dims[1] + y) * dims[0] + x].push(i as u32);
+        }
+        let mut start = Vec::with_capacity(cells.len() + 1);
+        start.push(0);
+        let mut ids = Vec::with_capacity(chunks.len());
+        for c in cells {
+            ids.extend(c);
+            start.push(ids.len() as u32);
+        }
+        ChunkGrid {
+            lo,
+            dims,
+            start,
+            ids,
+            reach: chunks.iter().map(|c| c.radius).fold(0.0, Real::max),
+            chunks: chunks.len(),
+        }
+    }
+
+    fn cell_of(lo: Vec3, dims: [usize; 3], p: Vec3) -> [usize; 3] {
+        let c = ((p - lo) / CHUNK_GRID_CELL).floor().to_array();
+        std::array::from_fn(|a| (c[a].max(0.0) as usize).min(dims[a] - 1))
+    }
+
+    /// One bit per chunk (`bits[i / 64] >> (i % 64) & 1`), set for every
+    /// chunk with a sample that can lie in the box `(centre, half)` (rack
+    /// frame) widened by `slack`, and for some others near it.
+    pub fn near_box(&self, centre: Vec3, half: Vec3, slack: Real, bits: &mut Vec<u64>) {
+        bits.clear();
+        bits.resize(self.chunks.div_ceil(64), 0);
+        if self.ids.is_empty() {
+            return;
+        }
+        let grow = half + Vec3::splat(self.reach + slack);
+        let (a, b) = (centre - grow, centre + grow);
+        let top = self.lo + Vec3::from(self.dims.map(|d| d as Real * CHUNK_GRID_CELL));
+        // Not `a > top` alone: a NaN box marks every chunk (it decides nothing).
+        if a.cmpgt(top).any() || b.cmplt(self.lo).any() {
+            return;
+        }
+        let (c0, c1) = (
+            Self::cell_of(self.lo, self.dims, a),
+            Self::cell_of(self.lo, self.dims, b),
+        );
+        for z in c0[2]..=c1[2] {
+            for y in c0[1]..=c1[1] {
+                let row = (z * self.dims[1] + y) * self.dims[0];
+                let (s, e) = (
+                    self.start[row + c0[0]] as usize,
+                    self.start[row + c1[0] + 1] as usize,
+                );
+                for &i in &self.ids[s..e] {
+                    bits[i as usize / 64] |= 1 << (i % 64);
+                }
+            }
+        }
+    }
 }
 
 /// The parts' surface samples grouped by cell (deterministic order).
@@ -510,6 +606,7 @@ impl Rack {
             })
             .collect();
         let surface = surface_chunks(&solid);
+        let surface_grid = ChunkGrid::of(&surface);
         Ok(Rack {
             meta,
             mesh,
@@ -517,6 +614,7 @@ impl Rack {
             voxels,
             hooks,
             surface,
+            surface_grid,
         })
     }
 
