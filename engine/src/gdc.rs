@@ -917,6 +917,9 @@ mod tests {
             inside > 1_000 && left_out > 100_000,
             "{inside} chunks in boxes, {left_out} left out"
         );
+        // A box with no place (a NaN pose) rules nothing out.
+        rack.surface_grid.near_box(Vec3::NAN, Vec3::ONE, 0.0, &mut bits);
+        assert!((0..rack.surface.len()).all(|c| bits[c / 64] >> (c % 64) & 1 == 1));
     }
 
     #[test]

@@ -313,8 +313,12 @@ impl ChunkGrid {
         }
         let grow = half + Vec3::splat(self.reach + slack);
         let (a, b) = (centre - grow, centre + grow);
+        if !(a.is_finite() && b.is_finite()) {
+            // A box of no place decides nothing: every chunk is visited.
+            bits.fill(u64::MAX);
+            return;
+        }
         let top = self.lo + Vec3::from(self.dims.map(|d| d as Real * CHUNK_GRID_CELL));
-        // Not `a > top` alone: a NaN box marks every chunk (it decides nothing).
         if a.cmpgt(top).any() || b.cmplt(self.lo).any() {
             return;
         }
