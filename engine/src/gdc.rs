@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::completion::CompletedMug;
-use crate::geometry::{Mat3, Pose, Real, Vec3, compose};
+use crate::geometry::{Pose, Real, Vec3, compose, placed_box};
 use crate::scene::solid::Solid;
 use crate::scene::{Mug, Rack};
 use crate::schedule::ScheduleError;
@@ -234,19 +234,12 @@ impl MugModel {
         // box in the rack frame (its rotated corners' bounds); the rest are
         // skipped without a visit, in the same order as before.
         let (lo, hi) = mug.local_bounds();
-        let from_mug = to_mug.inverse();
-        let r = Mat3::from_quat(from_mug.rotation);
-        let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
+        let (centre, half) = placed_box(&to_mug.inverse(), (lo + hi) * 0.5, (hi - lo) * 0.5);
         thread_local! {
             static NEAR: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
         }
         NEAR.with_borrow_mut(|near| {
-            rack.surface_grid.near_box(
-                from_mug.transform_point((lo + hi) * 0.5),
-                abs * ((hi - lo) * 0.5),
-                GRID_SLACK,
-                near,
-            );
+            rack.surface_grid.near_box(centre, half, GRID_SLACK, near);
             crate::scene::solid::wrapping_from(first, n).find(|&c| {
                 if near[c / 64] >> (c % 64) & 1 == 0 {
                     return false;
@@ -884,8 +877,6 @@ mod tests {
         );
     }
 
-    /// The known solid's overlap test, started at any part pair, answers as
-    /// the full penetration depth does, and names a pair that overlaps.
     /// The chunk grid never leaves out a chunk with a sample in the box it
     /// is asked about (boxes of every size about the rack, turned and not),
     /// and it does leave chunks out: the overlap test's skips are safe and
@@ -922,6 +913,8 @@ mod tests {
         assert!((0..rack.surface.len()).all(|c| bits[c / 64] >> (c % 64) & 1 == 1));
     }
 
+    /// The known solid's overlap test, started at any part pair, answers as
+    /// the full penetration depth does, and names a pair that overlaps.
     #[test]
     fn the_known_overlap_test_answers_alike_from_any_pair() {
         use rand::RngExt;

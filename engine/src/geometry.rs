@@ -112,6 +112,16 @@ pub fn inverse(p: &Pose) -> Pose {
     p.inverse()
 }
 
+/// The axis-aligned box `(centre, half)` that holds the box `(centre,
+/// half)` of a local frame once placed at `p`: its centre moved, its half
+/// extents through the rotation's absolute values (the rotated corners'
+/// bounds).
+pub fn placed_box(p: &Pose, centre: Vec3, half: Vec3) -> (Vec3, Vec3) {
+    let m = Mat3::from_quat(p.rotation);
+    let abs = Mat3::from_cols(m.x_axis.abs(), m.y_axis.abs(), m.z_axis.abs());
+    (p.transform_point(centre), abs * half)
+}
+
 /// A pose from a rotation and a translation.
 pub fn pose(rotation: Rot, translation: Vec3) -> Pose {
     Pose::from_parts(translation, rotation)

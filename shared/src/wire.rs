@@ -426,20 +426,24 @@ impl CloudBounds {
         let mut lo = [f32::INFINITY; LANES];
         let mut hi = [f32::NEG_INFINITY; LANES];
         let mut within = [true; LANES];
-        let chunks = flat.chunks_exact(LANES);
-        let tail = chunks.remainder();
-        for c in chunks {
+        let mut take = |c: &[f32]| {
             for j in 0..LANES {
                 let v = c[j];
                 within[j] &= v.abs() <= COORD;
                 lo[j] = if v < lo[j] { v } else { lo[j] };
                 hi[j] = if v > hi[j] { v } else { hi[j] };
             }
-        }
-        for (j, &v) in tail.iter().enumerate() {
-            within[j] &= v.abs() <= COORD;
-            lo[j] = if v < lo[j] { v } else { lo[j] };
-            hi[j] = if v > hi[j] { v } else { hi[j] };
+        };
+        let chunks = flat.chunks_exact(LANES);
+        let tail = chunks.remainder();
+        chunks.for_each(&mut take);
+        if !tail.is_empty() {
+            // The last points, padded with copies of the first point (its
+            // coordinates in their lanes): a point already counted changes
+            // neither the bounds nor `within`.
+            let mut padded: [f32; LANES] = std::array::from_fn(|j| flat[j % 3]);
+            padded[..tail.len()].copy_from_slice(tail);
+            take(&padded);
         }
         let mut b = CloudBounds {
             within: within.iter().all(|&w| w),

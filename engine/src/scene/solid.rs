@@ -154,9 +154,7 @@ impl ConvexPart {
 
     /// World AABB `(centre, half)` of this part placed at `pose`.
     fn world_box(&self, pose: &Pose) -> (Vec3, Vec3) {
-        let m = crate::geometry::Mat3::from_quat(pose.rotation);
-        let abs = crate::geometry::Mat3::from_cols(m.x_axis.abs(), m.y_axis.abs(), m.z_axis.abs());
-        (pose.transform_point(self.centre), abs * self.half)
+        crate::geometry::placed_box(pose, self.centre, self.half)
     }
 }
 
