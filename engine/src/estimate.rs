@@ -277,7 +277,7 @@ fn refined(cloud: &[Vec3], coarse: &Pose, radius: f64) -> Pose {
         .copied()
         .filter(|p| p.y.atan2(p.x).abs() > sector && p.z > crate::completion::WALL_ABOVE)
         .collect();
-    let axis = crate::completion::refit::body_axis(&wall);
+    let axis = crate::completion::refit::body_axis(&wall, &local);
     let frame = crate::geometry::compose(coarse, &axis);
     let hr: Vec<(f64, f64, Vec3)> = local
         .iter()

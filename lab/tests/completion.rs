@@ -288,3 +288,46 @@ fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
     assert!(rate(off[1].free) >= rate(off[0].free) + 0.15, "{table}");
     assert!(rate(off[1].deep) >= 0.78, "{table}");
 }
+
+/// With an exact frame the body-axis refit should leave the frame where it
+/// is: a view over the rim shows the far side's inner wall, and a refit that
+/// leaned 1–4° toward it, accepted by its information criterion, turned an
+/// exact frame by more than 1° in 23 of these 200 single views of training
+/// mugs; fitted to the camera's side of the wall only, in 7. Training mugs:
+/// this calibrates the refit, it does not measure the held-out ones.
+#[test]
+fn an_exact_frame_is_rarely_moved_by_the_refit() {
+    let lib = AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap();
+    let opts = CloudOptions {
+        points: 1024,
+        noise_std: 0.001,
+        single_view: 1.0,
+        outliers: 0.01,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (mut views, mut moved) = (0, 0);
+    for mug in lib.split(MugSplit::Train).take(40) {
+        for _ in 0..5 {
+            let cloud: Vec<Vec3> = observe(mug, &Pose::IDENTITY, &opts, &mut rng)
+                .into_iter()
+                .map(Vec3::from)
+                .collect();
+            let Some(model) = CompletedMug::from_cloud(&cloud, 0.001) else {
+                continue;
+            };
+            views += 1;
+            let frame = model.to_local();
+            let tilt = frame
+                .rotation
+                .angle_between(lhgd_engine::geometry::Rot::IDENTITY)
+                .to_degrees();
+            moved += usize::from(tilt > 1.0);
+        }
+    }
+    println!("refit moved an exact frame by more than 1° in {moved} of {views} single views");
+    assert!(views >= 180, "{views} views completed");
+    assert!(
+        moved * 100 <= views * 8,
+        "{moved} of {views} views moved by more than 1°"
+    );
+}

@@ -412,7 +412,7 @@ impl CompletedMug {
                 .copied()
                 .filter(|p| !in_sector(p) && p.z > WALL_ABOVE)
                 .collect();
-            refit::body_axis(&wall)
+            refit::body_axis(&wall, &pts)
         } else {
             Pose::IDENTITY
         };

@@ -20,12 +20,17 @@
 //! leaned a few degrees toward the noise, and at the handle's height a
 //! degree moves the loop's plane by a millimetre or more.
 //!
-//! Measured in `lab/tests/completion.rs` (held-out mugs, one view): with a
-//! frame 5°/5 mm off, the refit keeps about 76 % of truly free poses free
-//! instead of 48 %; with an exact frame, since the information criterion, it
-//! costs about two points of flagged deep poses and nothing of free ones
-//! (before it, two to five points of success in the paired evaluation;
-//! `GdcParams::unknown_mug_refit_axis` turns it off). The
+//! Only the wall on the camera's side is fitted ([`outer_side`]): a view over
+//! the rim also shows the far side's inner wall, and a refit that leaned
+//! toward it passed the information criterion. With an exact frame, on 200
+//! single views of training mugs (`lab/tests/completion.rs`), the refit
+//! turned the frame by more than 1° in 23 views before, 7 after.
+//!
+//! Measured in `lab/tests/completion.rs` (held-out mugs, one view, no margin):
+//! with a frame 5°/5 mm off, the refit keeps 70 % of truly free poses free
+//! instead of 44 %; with an exact frame it costs about one point of flagged
+//! deep poses (81 % instead of 82 %) and nothing of free ones (97 %).
+//! `GdcParams::unknown_mug_refit_axis` turns it off. The
 //! handle plane's azimuth is *not* refitted: the slope of the handle points'
 //! y over x, tried, kept only 72 % of free poses free on exact frames (84 %
 //! without) — one face of a tube seen at an angle is no unbiased sample of
@@ -96,7 +101,9 @@ fn solve(mut a: [[f64; NP]; NP], mut b: [f64; NP]) -> Option<[f64; NP]> {
 
 /// Gauss–Newton on the wall with the prior on (ox, oy, tx, ty); `None` when
 /// the system is singular or the result not finite.
-fn fit_wall(points: &[[f64; 3]], mut t: Params) -> Option<Params> {
+/// Gauss–Newton fit of the wall's parameters `free` (the others held at
+/// their value in `t`) to `points`, with the prior on the free axis ones.
+fn fit_wall(points: &[[f64; 3]], mut t: Params, free: std::ops::Range<usize>) -> Option<Params> {
     let prior = [PRIOR_OFFSET, PRIOR_OFFSET, PRIOR_TILT, PRIOR_TILT];
     for _ in 0..8 {
         let mut jtj = [[0.0; NP]; NP];
@@ -122,6 +129,15 @@ fn fit_wall(points: &[[f64; 3]], mut t: Params) -> Option<Params> {
             jtj[k][k] += 1.0 / (s * s);
             jtr[k] += t[k] / (s * s);
         }
+        // Held parameters take no step: their rows and columns are the identity's.
+        for k in (0..NP).filter(|k| !free.contains(k)) {
+            for m in 0..NP {
+                jtj[k][m] = 0.0;
+                jtj[m][k] = 0.0;
+            }
+            jtj[k][k] = 1.0;
+            jtr[k] = 0.0;
+        }
         let step = solve(jtj, jtr.map(|x| -x))?;
         for k in 0..NP {
             t[k] += step[k];
@@ -131,6 +147,24 @@ fn fit_wall(points: &[[f64; 3]], mut t: Params) -> Option<Params> {
         }
     }
     t.iter().all(|x| x.is_finite()).then_some(t)
+}
+
+/// [`fit_wall`] of the parameters `free` to the points within [`WALL_BAND`]
+/// of the wall, the band taken anew from each of two fits (the first from
+/// `t`); `None` when fewer than 40 points lie in it or a fit fails.
+fn fit_in_band(pts: &[[f64; 3]], mut t: Params, free: std::ops::Range<usize>) -> Option<Params> {
+    for _ in 0..2 {
+        let near: Vec<[f64; 3]> = pts
+            .iter()
+            .copied()
+            .filter(|&p| wall_residual(&t, p).abs() < WALL_BAND)
+            .collect();
+        if near.len() < 40 {
+            return None;
+        }
+        t = fit_wall(&near, t, free.clone())?;
+    }
+    Some(t)
 }
 
 /// Least-squares line r = a + b·z of (z, r) pairs.
@@ -150,28 +184,12 @@ fn fit_line(zr: &[(f64, f64)]) -> (f64, f64) {
 /// of [`WALL_NOISE`]): a quarter of a wall seen with 1 mm noise lets a fit
 /// lean a few degrees toward the noise, and an exact frame must not move.
 /// Both are judged on the same points (those within [`WALL_BAND`] of either),
-/// the given axis with its own best profile.
-fn moving_explains_the_wall(pts: &[[f64; 3]], t: &Params) -> bool {
-    // The given axis' best profile: linear least squares of r in h, h².
-    let fixed = |profile: [f64; 3]| -> Params { [0.0, 0.0, 0.0, 0.0, profile[0], profile[1], profile[2]] };
-    let profile_of = |points: &[[f64; 3]]| -> Option<[f64; 3]> {
-        let mut a = nalgebra::Matrix3::<f64>::zeros();
-        let mut b = nalgebra::Vector3::<f64>::zeros();
-        for p in points {
-            let (h, r) = (p[2], p[0].hypot(p[1]));
-            let row = nalgebra::Vector3::new(1.0, h, h * h);
-            a += row * row.transpose();
-            b += row * r;
-        }
-        let x = (a + nalgebra::Matrix3::identity() * 1e-12).cholesky()?.solve(&b);
-        Some([x[0], x[1], x[2]])
-    };
-    let near_refit: Vec<[f64; 3]> = pts
-        .iter()
-        .copied()
-        .filter(|&p| wall_residual(t, p).abs() < WALL_BAND)
-        .collect();
-    let Some(given) = profile_of(&near_refit).map(fixed) else {
+/// the given axis with its own best profile, fitted as the refit is (in its
+/// band, robustly, from the same start). A plain least-squares profile of
+/// every point near either wall was pulled by the inner wall seen over a
+/// thick rim, and the given axis looked worse than it is.
+fn moving_explains_the_wall(pts: &[[f64; 3]], start: Params, t: &Params) -> bool {
+    let Some(given) = fit_in_band(pts, start, 4..NP) else {
         return true;
     };
     let judged: Vec<[f64; 3]> = pts
@@ -179,9 +197,6 @@ fn moving_explains_the_wall(pts: &[[f64; 3]], t: &Params) -> bool {
         .copied()
         .filter(|&p| wall_residual(t, p).abs() < WALL_BAND || wall_residual(&given, p).abs() < WALL_BAND)
         .collect();
-    let Some(given) = profile_of(&judged).map(fixed) else {
-        return true;
-    };
     // Residuals capped at the band: a point the other axis explains and this
     // one does not counts as one band's miss, not more.
     let cost = |t: &Params| -> f64 {
@@ -193,10 +208,40 @@ fn moving_explains_the_wall(pts: &[[f64; 3]], t: &Params) -> bool {
     cost(&given) - cost(t) > 4.0 * (judged.len().max(2) as f64).ln()
 }
 
+/// The points of one view's `wall` on the camera's side of the axis. A
+/// camera that looks over the rim sees the far side's *inner* wall too, a
+/// wall's thickness inside the outer one: fitted as wall, it tilted an exact
+/// frame by 1–4° toward it (the information criterion agreed, since the tilt
+/// does bring those points nearer a wall). The outer wall faces the camera
+/// (its radial direction has a positive component along the camera's
+/// horizontal direction), the far inner wall faces away. The camera's
+/// horizontal direction is the mean radial direction of everything the view
+/// saw (`seen`, the handle's side included: the wall alone, without that
+/// side, would name a side even for the whole surface), which the far side
+/// only shortens. A cloud with no one camera (the whole surface: the mean
+/// nearly cancels) keeps its wall whole.
+fn outer_side(wall: &[Vec3], seen: &[Vec3]) -> Vec<Vec3> {
+    let radial = |p: &Vec3| Vec3::new(p.x, p.y, 0.0).normalize_or_zero();
+    let mean = seen.iter().map(radial).sum::<Vec3>() / seen.len().max(1) as Real;
+    if mean.length() < FACING_MIN {
+        return wall.to_vec();
+    }
+    let toward = mean.normalize();
+    wall.iter()
+        .copied()
+        .filter(|p| radial(p).dot(toward) > 0.0)
+        .collect()
+}
+
+/// Shortest mean radial direction (of unit vectors) that names a camera side.
+const FACING_MIN: Real = 0.3;
+
 /// The refitted body-axis frame in the given frame (identity when the wall
 /// shows too little, or the fit would move it implausibly far). `wall`:
-/// points outside the handle's sector and above the bottom.
-pub(crate) fn body_axis(wall: &[Vec3]) -> Pose {
+/// points outside the handle's sector and above the bottom; `seen`: every
+/// point of the cloud (for the camera's side, [`outer_side`]).
+pub(crate) fn body_axis(wall: &[Vec3], seen: &[Vec3]) -> Pose {
+    let wall = outer_side(wall, seen);
     let stride = wall.len().div_ceil(MAX_WALL_POINTS).max(1);
     let pts: Vec<[f64; 3]> = wall
         .iter()
@@ -217,27 +262,16 @@ pub(crate) fn body_axis(wall: &[Vec3]) -> Pose {
         .filter(|&(z, r)| r - (a + b * z) > -WALL_BAND)
         .collect();
     let (a, b) = fit_line(&outer);
-    let mut t: Params = [0.0, 0.0, 0.0, 0.0, a, b, 0.0];
-    for _ in 0..2 {
-        let near: Vec<[f64; 3]> = pts
-            .iter()
-            .copied()
-            .filter(|&p| wall_residual(&t, p).abs() < WALL_BAND)
-            .collect();
-        if near.len() < 40 {
-            return Pose::IDENTITY;
-        }
-        t = match fit_wall(&near, t) {
-            Some(t) => t,
-            None => return Pose::IDENTITY,
-        };
-    }
+    let start = [0.0, 0.0, 0.0, 0.0, a, b, 0.0];
+    let Some(t) = fit_in_band(&pts, start, 0..NP) else {
+        return Pose::IDENTITY;
+    };
     let tilt = t[2].hypot(t[3]).atan().to_degrees();
     let offset = t[0].hypot(t[1]);
     if tilt > MAX_TILT_DEG || offset > MAX_OFFSET {
         return Pose::IDENTITY;
     }
-    if !moving_explains_the_wall(&pts, &t) {
+    if !moving_explains_the_wall(&pts, start, &t) {
         return Pose::IDENTITY;
     }
 
@@ -253,6 +287,11 @@ pub(crate) fn body_axis(wall: &[Vec3]) -> Pose {
 mod tests {
     use super::*;
     use crate::geometry::{geodesic_deg, so3_exp};
+
+    /// The refit of a cloud that is all wall.
+    fn body_axis_of(wall: &[Vec3]) -> Pose {
+        body_axis(wall, wall)
+    }
 
     /// Points on a tapered wall (one quarter of its circumference, as one view
     /// shows it) about an axis through `o` along `dir`.
@@ -272,7 +311,7 @@ mod tests {
 
     #[test]
     fn an_exact_frame_stays_put() {
-        let f = body_axis(&quarter_wall(Vec3::ZERO, Vec3::Z));
+        let f = body_axis_of(&quarter_wall(Vec3::ZERO, Vec3::Z));
         assert!(f.translation.length() < 1e-4, "{f:?}");
         assert!(geodesic_deg(f.rotation, Rot::IDENTITY) < 0.1, "{f:?}");
     }
@@ -294,16 +333,61 @@ mod tests {
     #[test]
     fn an_exact_frame_seen_with_noise_is_not_moved_toward_the_noise() {
         for seed in 0..8 {
-            let f = body_axis(&noisy(quarter_wall(Vec3::ZERO, Vec3::Z), seed));
+            let f = body_axis_of(&noisy(quarter_wall(Vec3::ZERO, Vec3::Z), seed));
             assert_eq!(f, Pose::IDENTITY, "seed {seed}");
         }
+    }
+
+    /// [`quarter_wall`] (its camera looks along azimuth ≈ 160°) and what that
+    /// camera sees over the rim: the far side's inner wall, `wall` m inside
+    /// the outer one, on the top quarter of the height.
+    fn with_far_inner_wall(wall: Real) -> Vec<Vec3> {
+        let mut out = quarter_wall(Vec3::ZERO, Vec3::Z);
+        for i in 0..24 {
+            for k in 0..6 {
+                let a = 2.8 + std::f32::consts::PI + (i as Real - 11.5) * 0.06;
+                let h = 0.066 + 0.004 * k as Real;
+                let r = 0.04 + 0.1 * h - wall;
+                out.push(Vec3::new(r * a.cos(), r * a.sin(), h));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_far_inner_wall_seen_over_the_rim_does_not_move_an_exact_frame() {
+        for wall in [0.003, 0.004, 0.005] {
+            for seed in 0..8 {
+                let f = body_axis_of(&noisy(with_far_inner_wall(wall), seed));
+                assert_eq!(f, Pose::IDENTITY, "wall {wall} seed {seed}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_outer_side_is_the_camera_side() {
+        let view = with_far_inner_wall(0.004);
+        let kept = outer_side(&view, &view);
+        assert_eq!(
+            kept.len(),
+            quarter_wall(Vec3::ZERO, Vec3::Z).len(),
+            "the far inner wall is dropped, the outer kept"
+        );
+        // The whole surface (no one camera): nothing is dropped.
+        let all: Vec<Vec3> = (0..64)
+            .map(|i| {
+                let a = i as Real * std::f32::consts::TAU / 64.0;
+                Vec3::new(0.04 * a.cos(), 0.04 * a.sin(), 0.05)
+            })
+            .collect();
+        assert_eq!(outer_side(&all, &all).len(), all.len());
     }
 
     #[test]
     fn a_tilted_and_shifted_axis_is_found_through_the_noise() {
         let dir = so3_exp(Vec3::new(0.05, -0.06, 0.0)) * Vec3::Z;
         let o = Vec3::new(0.004, -0.003, 0.0);
-        let f = body_axis(&noisy(quarter_wall(o, dir), 1));
+        let f = body_axis_of(&noisy(quarter_wall(o, dir), 1));
         let found = f.rotation * Vec3::Z;
         assert!(found.angle_between(dir).to_degrees() < 2.0, "{found} vs {dir}");
     }
@@ -312,7 +396,7 @@ mod tests {
     fn a_tilted_and_shifted_axis_is_found() {
         let dir = so3_exp(Vec3::new(0.05, -0.06, 0.0)) * Vec3::Z;
         let o = Vec3::new(0.004, -0.003, 0.0);
-        let f = body_axis(&quarter_wall(o, dir));
+        let f = body_axis_of(&quarter_wall(o, dir));
         let found = f.rotation * Vec3::Z;
         assert!(found.angle_between(dir).to_degrees() < 1.0, "{found} vs {dir}");
         // The axis line passes within a millimetre of `o` (its origin may
