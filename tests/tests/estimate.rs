@@ -124,3 +124,48 @@ fn estimated_mug_frames_on_single_views_are_measured() {
         }
     }
 }
+
+/// Up and down the wrong way round on one depth camera's view of training
+/// mugs (calibration, not the held-out measurement above): the axis's sign
+/// is decided again about the refitted axis (`estimate`, step 7). Read about
+/// the first circle fit alone it came out flipped in 38 of 342 views of this
+/// set; about the refitted axis in 20, nearly all within 15° of level, which
+/// show neither the bottom nor the inside.
+#[test]
+fn up_and_down_are_rarely_swapped_on_single_views() {
+    let lib = AssetLibrary::load(&committed_assets()).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (mut estimated, mut flipped) = (0, 0);
+    for mug in lib.split(MugSplit::Train).take(200) {
+        for _ in 0..2 {
+            let truth = pose(
+                random_rotation(&mut rng),
+                Vec3::new(rng.random_range(-0.5..0.5), 0.3, 0.2),
+            );
+            let eye = random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
+            let noise = 0.001f32;
+            let cloud: Vec<Vec3> = mug
+                .rays
+                .view(eye, 1024, &mut rng)
+                .unwrap()
+                .into_iter()
+                .map(|(p, _)| {
+                    let n = Vec3::new(
+                        rng.random_range(-noise..=noise),
+                        rng.random_range(-noise..=noise),
+                        rng.random_range(-noise..=noise),
+                    );
+                    truth.transform_point(p + n)
+                })
+                .collect();
+            if let Ok(est) = estimate_mug_pose(&cloud) {
+                estimated += 1;
+                let axis_error = (est.rotation * Vec3::Z).angle_between(truth.rotation * Vec3::Z);
+                flipped += usize::from(axis_error.to_degrees() > 150.0);
+            }
+        }
+    }
+    println!("training mugs, one view: up and down swapped in {flipped} of {estimated} estimates");
+    assert!(estimated >= 300, "{estimated} of 400 views estimated");
+    assert!(flipped * 100 <= estimated * 8, "{flipped} of {estimated} flipped");
+}
