@@ -131,9 +131,9 @@ fn fit_wall(points: &[[f64; 3]], mut t: Params, free: std::ops::Range<usize>) ->
         }
         // Held parameters take no step: their rows and columns are the identity's.
         for k in (0..NP).filter(|k| !free.contains(k)) {
-            for m in 0..NP {
-                jtj[k][m] = 0.0;
-                jtj[m][k] = 0.0;
+            jtj[k] = [0.0; NP];
+            for row in &mut jtj {
+                row[k] = 0.0;
             }
             jtj[k][k] = 1.0;
             jtr[k] = 0.0;
