@@ -129,16 +129,22 @@ impl HandleSlab {
         if self.half_width - p.y.abs() <= tol {
             return false;
         }
-        let (i, k) = (((p.x - self.x0) / CELL).floor(), ((p.z - self.z0) / CELL).floor());
-        if i < 0.0 || k < 0.0 || i as usize >= self.nx || k as usize >= self.nz {
+        // floor(f) < 0 ⇔ f < 0, and for f ≥ 0 (or NaN) the cast truncates as
+        // floor would: the cells `depth_at` reads, without a call to floorf.
+        let (fi, fk) = ((p.x - self.x0) / CELL, (p.z - self.z0) / CELL);
+        if fi < 0.0 || fk < 0.0 {
             return false;
         }
-        let footprint = self.depth[k as usize * self.nx + i as usize];
+        let (i, k) = (fi as usize, fk as usize);
+        if i >= self.nx || k >= self.nz {
+            return false;
+        }
+        let footprint = self.depth[k * self.nx + i];
         if footprint <= tol {
             return false;
         }
         let r = self.half_width;
-        r - (r - footprint).hypot(p.y) > tol
+        exceeds_by_hypot(r, r - footprint, p.y, tol)
     }
 
     /// The deepest footprint cell a point with `x ∈ [x_lo, x_hi]`,
@@ -163,6 +169,34 @@ impl HandleSlab {
         deepest
     }
 }
+
+/// `r − a.hypot(b) > tol`, bit for bit, with the square root (a call to
+/// libm's hypotf, a tenth of an unknown mug's overlap test) taken only when
+/// the squared distance lies within [`HYPOT_BAND`] of the boundary: beyond it
+/// the rounding of either form (≲ 10⁻⁸ m at mug sizes) cannot decide.
+#[inline]
+fn exceeds_by_hypot(r: Real, a: Real, b: Real, tol: Real) -> bool {
+    let room = r - tol;
+    if room <= 0.0 {
+        // r ≤ tol, and r − hypot ≤ r (rounding is monotone).
+        return false;
+    }
+    let q = a * a + b * b;
+    if room > HYPOT_BAND {
+        let (inner, outer) = (room - HYPOT_BAND, room + HYPOT_BAND);
+        if q < inner * inner {
+            return true;
+        }
+        if q > outer * outer {
+            return false;
+        }
+    }
+    r - a.hypot(b) > tol
+}
+
+/// Half-width (m) of the band about the boundary where [`exceeds_by_hypot`]
+/// asks the square root: a hundred times the rounding of either form.
+const HYPOT_BAND: Real = 1e-6;
 
 /// A handle point's neighbourhood in the loop's plane: the points within
 /// `reach` of it in xz (itself included, in index order), and the unit normal
@@ -767,7 +801,7 @@ impl CompletedMug {
         let z = p.z + self.margin;
         let body = z >= 0.0 && p.z <= self.height && z > tol && self.height - p.z > tol && {
             let bin = ((p.z.max(0.0) / BIN) as usize).min(self.radius.len() - 1);
-            self.radius[bin] - p.x.hypot(p.y) > tol
+            exceeds_by_hypot(self.radius[bin], p.x, p.y, tol)
         };
         body || self.handle.as_ref().is_some_and(|h| h.deeper_than(p, tol))
     }
@@ -911,6 +945,39 @@ mod tests {
             inside > 5_000 && handle > 500,
             "{inside} inside, {handle} in the handle"
         );
+    }
+
+    /// The square root skipped away from the boundary changes no answer: on
+    /// 10⁶ cases, a tenth of them within a few ulps of it, a third within
+    /// the band, and the rest anywhere.
+    #[test]
+    fn exceeds_by_hypot_answers_as_the_square_root_does() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut near = 0;
+        for n in 0..1_000_000 {
+            let r: Real = rng.random_range(0.0..0.08);
+            let tol = [0.0, 0.0005, 0.001, 0.003][n % 4];
+            let angle: Real = rng.random_range(0.0..std::f32::consts::TAU);
+            let h = match n % 10 {
+                0 => {
+                    // Within a few ulps of r − tol.
+                    let t = (r - tol).max(0.0);
+                    let ulps: i32 = rng.random_range(-4..=4);
+                    Real::from_bits((t.to_bits() as i32 + ulps).max(0) as u32)
+                }
+                1..=3 => (r - tol) + rng.random_range(-2.0 * HYPOT_BAND..2.0 * HYPOT_BAND),
+                _ => rng.random_range(0.0..0.1),
+            };
+            let (a, b) = (h * angle.cos(), h * angle.sin());
+            near += usize::from(((r - tol) - a.hypot(b)).abs() < HYPOT_BAND);
+            assert_eq!(
+                exceeds_by_hypot(r, a, b, tol),
+                r - a.hypot(b) > tol,
+                "r {r} a {a} b {b} tol {tol}"
+            );
+        }
+        assert!(near > 100_000, "{near} cases near the boundary");
     }
 
     #[test]

@@ -466,6 +466,12 @@ pub struct VoxelGrid {
     occupied: usize,
     /// Per (i, j) column: the lowest and highest occupied k (`lo > hi` when empty).
     columns: Vec<(u32, u32)>,
+    /// The same occupancy stored column by column, [`Self::column_words`] words
+    /// per (i, j): a vertical drop reads one column's few contiguous words
+    /// instead of one word per height, each `dims[0]·dims[1]` cells apart
+    /// (C_GDC's inner loop, [`Self::add_vertical_drop_hits`]).
+    column_bits: Vec<u64>,
+    column_words: usize,
 }
 
 impl VoxelGrid {
@@ -482,6 +488,8 @@ impl VoxelGrid {
             bits: vec![0; n.div_ceil(64)],
             occupied: 0,
             columns: Vec::new(),
+            column_bits: Vec::new(),
+            column_words: dims[2].div_ceil(64),
         };
         // Per part, only the cells inside its AABB are tested.
         for part in &solid.parts {
@@ -516,6 +524,17 @@ impl VoxelGrid {
                 (lo, hi)
             })
             .collect();
+        let words = grid.column_words;
+        let mut column_bits = vec![0u64; dims[0] * dims[1] * words];
+        for c in 0..dims[0] * dims[1] {
+            let (i, j) = (c % dims[0], c / dims[0]);
+            for k in 0..dims[2] {
+                if grid.is_set([i, j, k]) {
+                    column_bits[c * words + k / 64] |= 1 << (k % 64);
+                }
+            }
+        }
+        grid.column_bits = column_bits;
         grid
     }
 
@@ -620,19 +639,21 @@ impl VoxelGrid {
         // monotonically), so the drop's cells lie between its ends': a drop
         // past the column's occupied range hits nothing, as
         // `segment_may_hit` argues.
-        let (lo, hi) = self.columns[j * self.dims[0] + i];
+        let column = j * self.dims[0] + i;
+        let (lo, hi) = self.columns[column];
         let (f0, f1) = (fz_at(0), fz_at(hits.len() - 1));
         let (k_lo, k_hi) = (f0.min(f1).max(0.0) as u32, f0.max(f1).max(0.0) as u32);
         if lo > hi || lo > k_hi || hi < k_lo || f0.max(f1) < 0.0 {
             return true;
         }
+        let bits = &self.column_bits[column * self.column_words..(column + 1) * self.column_words];
         for (k, h) in hits.iter_mut().enumerate() {
             let fz = fz_at(k);
             if fz < 0.0 {
                 continue;
             }
             let kz = fz as usize;
-            if kz < self.dims[2] && self.is_set([i, j, kz]) {
+            if kz < self.dims[2] && bits[kz / 64] >> (kz % 64) & 1 == 1 {
                 *h += 1;
             }
         }
