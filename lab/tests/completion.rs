@@ -23,6 +23,19 @@ use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, Rack, hang_pose};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// The committed asset library.
+fn library() -> AssetLibrary {
+    AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap()
+}
+
+/// A user's camera: one view, 1 mm noise, 1 % flying pixels.
+const ONE_VIEW: CloudOptions = CloudOptions {
+    points: 1024,
+    noise_std: 0.001,
+    single_view: 1.0,
+    outliers: 0.01,
+};
+
 /// The previous unknown-mug model: a ball of `radius` around every observed point.
 fn dilated_points_overlap(points: &[Vec3], radius: Real, p: &Pose, rack: &Rack, tol: Real) -> bool {
     points
@@ -109,14 +122,9 @@ fn true_depth(judge: &MeshSolid, about: &Pose, rack_judge: &MeshSolid) -> Real {
 
 #[test]
 fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
-    let lib = AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap();
+    let lib = library();
     let racks: Vec<(&Rack, MeshSolid)> = lib.racks.iter().map(|r| (r, MeshSolid::of_rack(r))).collect();
-    let opts = CloudOptions {
-        points: 1024,
-        noise_std: 0.001,
-        single_view: 1.0,
-        outliers: 0.01,
-    };
+    let opts = ONE_VIEW;
     let mut rng = ChaCha8Rng::seed_from_u64(14);
     let (mut new, mut old, mut per_point) = (Counts::default(), Counts::default(), Counts::default());
     // The same two completed models on the views that show the handle.
@@ -198,14 +206,9 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
 #[test]
 fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
     use lhgd_engine::estimate::estimate_mug_pose;
-    let lib = AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap();
+    let lib = library();
     let racks: Vec<(&Rack, MeshSolid)> = lib.racks.iter().map(|r| (r, MeshSolid::of_rack(r))).collect();
-    let opts = CloudOptions {
-        points: 1024,
-        noise_std: 0.001,
-        single_view: 1.0,
-        outliers: 0.01,
-    };
+    let opts = ONE_VIEW;
     let mut rng = ChaCha8Rng::seed_from_u64(15);
     // [frame kind][refit?]
     let mut counts: [[Counts; 2]; 3] = Default::default();
@@ -297,13 +300,8 @@ fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
 /// this calibrates the refit, it does not measure the held-out ones.
 #[test]
 fn an_exact_frame_is_rarely_moved_by_the_refit() {
-    let lib = AssetLibrary::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets")).unwrap();
-    let opts = CloudOptions {
-        points: 1024,
-        noise_std: 0.001,
-        single_view: 1.0,
-        outliers: 0.01,
-    };
+    let lib = library();
+    let opts = ONE_VIEW;
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let (mut views, mut moved) = (0, 0);
     for mug in lib.split(MugSplit::Train).take(40) {

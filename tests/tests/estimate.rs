@@ -2,12 +2,50 @@
 //! how far the estimated frame is from the true one.
 
 use lhgd_engine::estimate::estimate_mug_pose;
-use lhgd_engine::geometry::{Vec3, geodesic_deg, pose, random_rotation};
-use lhgd_engine::scene::AssetLibrary;
+use lhgd_engine::geometry::{Pose, Vec3, geodesic_deg, pose, random_rotation};
 use lhgd_engine::scene::mug::MugSplit;
 use lhgd_engine::scene::sensor::random_eye;
+use lhgd_engine::scene::{AssetLibrary, Mug};
 use lhgd_tests::committed_assets;
 use rand::{RngExt, SeedableRng};
+
+/// One cloud of `mug` at a random pose (returned with it): one camera's view
+/// or the whole surface, 1024 points, each moved by uniform noise of up to
+/// `noise` m per coordinate.
+fn random_cloud(
+    mug: &Mug,
+    noise: f32,
+    single_view: bool,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> (Pose, Vec<Vec3>) {
+    let truth = pose(
+        random_rotation(rng),
+        Vec3::new(rng.random_range(-0.5..0.5), 0.3, 0.2),
+    );
+    let local: Vec<Vec3> = if single_view {
+        let eye = random_eye(mug.rays.centre(), (0.4, 1.0), rng);
+        mug.rays
+            .view(eye, 1024, rng)
+            .unwrap()
+            .into_iter()
+            .map(|(p, _)| p)
+            .collect()
+    } else {
+        mug.sample_cloud(1024, rng)
+    };
+    let cloud = local
+        .into_iter()
+        .map(|p| {
+            let n = Vec3::new(
+                rng.random_range(-noise..=noise),
+                rng.random_range(-noise..=noise),
+                rng.random_range(-noise..=noise),
+            );
+            truth.transform_point(p + n)
+        })
+        .collect();
+    (truth, cloud)
+}
 
 /// Rotation (°) and translation (mm) errors of the estimate on `per_mug`
 /// random poses of (up to 40 of) each mug of `split`, sorted; and how many
@@ -18,32 +56,7 @@ fn errors(split: MugSplit, noise: f32, single_view: bool) -> (Vec<f32>, Vec<f32>
     let (mut rot, mut trans, mut refused) = (Vec::new(), Vec::new(), 0);
     for mug in lib.split(split).take(40) {
         for _ in 0..4 {
-            let truth = pose(
-                random_rotation(&mut rng),
-                Vec3::new(rng.random_range(-0.5..0.5), 0.3, 0.2),
-            );
-            let local: Vec<Vec3> = if single_view {
-                let eye = random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
-                mug.rays
-                    .view(eye, 1024, &mut rng)
-                    .unwrap()
-                    .into_iter()
-                    .map(|(p, _)| p)
-                    .collect()
-            } else {
-                mug.sample_cloud(1024, &mut rng)
-            };
-            let cloud: Vec<Vec3> = local
-                .into_iter()
-                .map(|p| {
-                    let n = Vec3::new(
-                        rng.random_range(-noise..=noise),
-                        rng.random_range(-noise..=noise),
-                        rng.random_range(-noise..=noise),
-                    );
-                    truth.transform_point(p + n)
-                })
-                .collect();
+            let (truth, cloud) = random_cloud(mug, noise, single_view, &mut rng);
             match estimate_mug_pose(&cloud) {
                 Ok(est) => {
                     rot.push(geodesic_deg(est.rotation, truth.rotation));
@@ -138,26 +151,7 @@ fn up_and_down_are_rarely_swapped_on_single_views() {
     let (mut estimated, mut flipped) = (0, 0);
     for mug in lib.split(MugSplit::Train).take(200) {
         for _ in 0..2 {
-            let truth = pose(
-                random_rotation(&mut rng),
-                Vec3::new(rng.random_range(-0.5..0.5), 0.3, 0.2),
-            );
-            let eye = random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
-            let noise = 0.001f32;
-            let cloud: Vec<Vec3> = mug
-                .rays
-                .view(eye, 1024, &mut rng)
-                .unwrap()
-                .into_iter()
-                .map(|(p, _)| {
-                    let n = Vec3::new(
-                        rng.random_range(-noise..=noise),
-                        rng.random_range(-noise..=noise),
-                        rng.random_range(-noise..=noise),
-                    );
-                    truth.transform_point(p + n)
-                })
-                .collect();
+            let (truth, cloud) = random_cloud(mug, 0.001, true, &mut rng);
             if let Ok(est) = estimate_mug_pose(&cloud) {
                 estimated += 1;
                 let axis_error = (est.rotation * Vec3::Z).angle_between(truth.rotation * Vec3::Z);

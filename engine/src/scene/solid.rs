@@ -515,15 +515,8 @@ impl VoxelGrid {
                 }
             }
         }
-        grid.columns = (0..dims[0] * dims[1])
-            .map(|c| {
-                let (i, j) = (c % dims[0], c / dims[0]);
-                let mut occupied = (0..dims[2]).filter(|&k| grid.is_set([i, j, k]));
-                let lo = occupied.clone().next().map_or(u32::MAX, |k| k as u32);
-                let hi = occupied.next_back().map_or(0, |k| k as u32);
-                (lo, hi)
-            })
-            .collect();
+        // One pass over the grid: each column's bits, and from them its
+        // lowest and highest occupied k.
         let words = grid.column_words;
         let mut column_bits = vec![0u64; dims[0] * dims[1] * words];
         for c in 0..dims[0] * dims[1] {
@@ -534,6 +527,20 @@ impl VoxelGrid {
                 }
             }
         }
+        grid.columns = column_bits
+            .chunks(words.max(1))
+            .map(|col| {
+                let lo = col
+                    .iter()
+                    .position(|&w| w != 0)
+                    .map_or(u32::MAX, |w| (w * 64) as u32 + col[w].trailing_zeros());
+                let hi = col
+                    .iter()
+                    .rposition(|&w| w != 0)
+                    .map_or(0, |w| (w * 64 + 63) as u32 - col[w].leading_zeros());
+                (lo, hi)
+            })
+            .collect();
         grid.column_bits = column_bits;
         grid
     }
