@@ -99,10 +99,9 @@ fn solve(mut a: [[f64; NP]; NP], mut b: [f64; NP]) -> Option<[f64; NP]> {
     Some(x)
 }
 
-/// Gauss–Newton on the wall with the prior on (ox, oy, tx, ty); `None` when
-/// the system is singular or the result not finite.
 /// Gauss–Newton fit of the wall's parameters `free` (the others held at
-/// their value in `t`) to `points`, with the prior on the free axis ones.
+/// their value in `t`) to `points`, with the prior on (ox, oy, tx, ty);
+/// `None` when the system is singular or the result not finite.
 fn fit_wall(points: &[[f64; 3]], mut t: Params, free: std::ops::Range<usize>) -> Option<Params> {
     let prior = [PRIOR_OFFSET, PRIOR_OFFSET, PRIOR_TILT, PRIOR_TILT];
     for _ in 0..8 {
@@ -110,13 +109,14 @@ fn fit_wall(points: &[[f64; 3]], mut t: Params, free: std::ops::Range<usize>) ->
         let mut jtr = [0.0; NP];
         for &p in points {
             let r = wall_residual(&t, p) / WALL_NOISE;
+            // Held parameters' derivatives stay 0: their rows are replaced below.
             let mut j = [0.0; NP];
-            for (k, jk) in j.iter_mut().enumerate() {
+            for k in free.clone() {
                 let h = 1e-6;
                 let (mut a, mut b) = (t, t);
                 a[k] += h;
                 b[k] -= h;
-                *jk = (wall_residual(&a, p) - wall_residual(&b, p)) / (2.0 * h * WALL_NOISE);
+                j[k] = (wall_residual(&a, p) - wall_residual(&b, p)) / (2.0 * h * WALL_NOISE);
             }
             for a in 0..NP {
                 jtr[a] += j[a] * r;
