@@ -18,9 +18,10 @@ use lhgd_shared::{Status, limits};
 
 use crate::gdc::{GdcError, GdcParams, MugModel, Scored, correct_and_rank, score_only};
 use crate::geometry::{Pose, Real, Vec3, compose, inverse, pose_to_array};
-use crate::language::{EmbeddingTable, LanguageError, ground};
-use crate::model::{self, ModelError, Sampler};
-use crate::scene::{AssetLibrary, SceneError};
+use crate::language::{EmbeddingTable, LanguageError, RackFacts, ground};
+use crate::model::hook_frame::{hook_descriptor, hook_frame};
+use crate::model::{self, Conditioning, ModelError, Prepared, Sampler};
+use crate::scene::{AssetLibrary, Rack, SceneError};
 use crate::schedule::hybrid::DiffusionError;
 
 /// What the pipeline is built from (the daemon maps its TOML onto this).
@@ -28,8 +29,12 @@ use crate::schedule::hybrid::DiffusionError;
 pub struct PipelineConfig {
     pub assets: PathBuf,
     pub weights: PathBuf,
-    /// Racks served; empty = all in the assets.
+    /// Racks served, by id (the paper's racks or the rack family's); empty =
+    /// the paper's racks of the assets.
     pub racks: Vec<String>,
+    /// More racks served, as paths to rack JSON files (`lhgd rack import`'s
+    /// output), loaded under their own ids.
+    pub rack_files: Vec<PathBuf>,
     /// Mugs a query may name as known; `["*"]` = all.
     pub known_mugs: Vec<String>,
     /// Reverse-diffusion steps (≤ the trained T); `None` = as trained.
@@ -50,6 +55,7 @@ impl PipelineConfig {
             assets,
             weights,
             racks: vec![],
+            rack_files: vec![],
             known_mugs: vec!["*".into()],
             steps: None,
             gdc: GdcParams::default(),
@@ -280,11 +286,27 @@ pub struct Pipeline {
     pub assets: AssetLibrary,
     pub table: EmbeddingTable,
     pub sampler: Sampler,
+    /// The racks served, with what grounding knows of each.
+    served: Vec<Served>,
     racks: Vec<String>,
     /// Known mugs' GDC models. With `known_mugs = ["*"]` each is built on the
     /// first request that names it (the library holds hundreds of mugs and a
     /// model takes ~15 ms); a listed mug is built at load.
     known: HashMap<String, OnceLock<MugModel>>,
+}
+
+/// A query's parts in the shared diffusion batch: (index in the batch, the
+/// hook the part is conditioned on, `None` for a sentence model).
+type QueryParts = Vec<(usize, Option<usize>)>;
+
+/// A served rack and what requests read of it, computed once at load: its
+/// hooks' facts (grounding), and each hook's frame and descriptor (a
+/// rack-general model's conditioning).
+struct Served {
+    rack: Rack,
+    facts: RackFacts,
+    frames: Vec<Pose>,
+    descriptors: Vec<Vec<f32>>,
 }
 
 /// A query that passed validation, with its mug-frame cloud and grounding.
@@ -299,7 +321,8 @@ struct Valid {
     /// An unknown mug's completed model, in `frame`.
     completed: Option<MugModel>,
     label: String,
-    hook: Option<String>,
+    /// The grounded hook's index, `None` for any hook.
+    hook: Option<usize>,
 }
 
 fn check_pose(what: Field, p: &Pose) -> Result<(), PlanError> {
@@ -345,30 +368,71 @@ impl Pipeline {
                 trained.language_encoder, table.encoder
             )));
         }
-        let racks: Vec<String> = if config.racks.is_empty() {
-            assets.racks.iter().map(|r| r.meta.id.clone()).collect()
+        let mut served_racks: Vec<Rack> = if config.racks.is_empty() {
+            assets.racks.clone()
         } else {
-            config.racks.clone()
+            config
+                .racks
+                .iter()
+                .map(|id| match assets.rack(id) {
+                    Ok(r) => Ok(r.clone()),
+                    Err(_) => assets.load_family_rack(id),
+                })
+                .collect::<Result<Vec<_>, _>>()?
         };
-        let rack_refs = racks
-            .iter()
-            .map(|id| assets.rack(id))
-            .collect::<Result<Vec<_>, _>>()?;
-        // Every label grounding can return must have its embedding, so that
-        // no request can meet a missing one (checked once, here).
-        for label in rack_refs
-            .iter()
-            .flat_map(|r| r.hooks.iter().map(|h| h.label.as_str()))
-            .chain([crate::language::ARBITRARY])
-        {
-            if table.get(label).is_none() {
+        for path in &config.rack_files {
+            served_racks.push(Rack::load(path)?);
+        }
+        let mut ids: Vec<String> = Vec::with_capacity(served_racks.len());
+        for r in &served_racks {
+            if ids.contains(&r.meta.id) {
                 return Err(LoadError::Config(format!(
-                    "the instruction table {} has no embedding for the hook label `{label}`",
-                    table_path.display()
+                    "rack id `{}` is served twice (a rack file must not reuse an id of the assets or of another file)",
+                    r.meta.id
                 )));
             }
+            ids.push(r.meta.id.clone());
         }
+        match trained.conditioning {
+            // Every label grounding can return must have its embedding, so
+            // that no request can meet a missing one (checked once, here).
+            Conditioning::Sentence => {
+                for r in &served_racks {
+                    for label in r
+                        .hooks
+                        .iter()
+                        .map(|h| h.label.as_str())
+                        .chain([crate::language::ARBITRARY])
+                    {
+                        if table.get(label).is_none() {
+                            return Err(LoadError::Config(format!(
+                                "rack `{}`: the model {} is conditioned on its training racks' hook labels,                                  and its instruction table {} has no embedding for `{label}`; serve this                                  rack with a rack-general model (assets/weights/lhgd_racks)",
+                                r.meta.id,
+                                config.weights.display(),
+                                table_path.display()
+                            )));
+                        }
+                    }
+                }
+            }
+            Conditioning::Hook => {
+                if let Some(r) = served_racks.iter().find(|r| r.hooks.is_empty()) {
+                    return Err(LoadError::Config(format!("rack `{}` has no hooks", r.meta.id)));
+                }
+            }
+        }
+        let rack_refs: Vec<&Rack> = served_racks.iter().collect();
         let sampler = Sampler::new(trained, net, &rack_refs, device)?;
+        let served: Vec<Served> = served_racks
+            .into_iter()
+            .map(|rack| Served {
+                facts: RackFacts::of(&rack),
+                frames: rack.hooks.iter().map(hook_frame).collect(),
+                descriptors: rack.hooks.iter().map(hook_descriptor).collect(),
+                rack,
+            })
+            .collect();
+        let racks = ids;
         // `"*"` anywhere: every mug of the library, built on first use.
         let lazy = config.known_mugs.iter().any(|m| m == "*");
         let known_ids: Vec<String> = if lazy {
@@ -390,6 +454,7 @@ impl Pipeline {
             assets,
             table,
             sampler,
+            served,
             racks,
             known,
         })
@@ -413,6 +478,19 @@ impl Pipeline {
     /// Served rack ids.
     pub fn racks(&self) -> &[String] {
         &self.racks
+    }
+
+    /// A served rack by id.
+    pub fn served_rack(&self, id: &str) -> Option<&Rack> {
+        self.served.iter().find(|s| s.rack.meta.id == id).map(|s| &s.rack)
+    }
+
+    /// The instructions valid for a served rack.
+    pub fn valid_instructions(&self, id: &str) -> Option<Vec<String>> {
+        self.served
+            .iter()
+            .find(|s| s.rack.meta.id == id)
+            .map(|s| s.facts.valid())
     }
 
     fn validate(&self, q: &GoalQuery) -> Result<Valid, PlanError> {
@@ -469,11 +547,7 @@ impl Pipeline {
                 valid,
             });
         }
-        let rack_asset = self
-            .assets
-            .rack(&self.racks[rack])
-            .map_err(|e| PlanError::Internal(e.to_string()))?;
-        let hooks: Vec<&str> = rack_asset.hooks.iter().map(|h| h.label.as_str()).collect();
+        let facts = &self.served[rack].facts;
         let g = match &q.instruction {
             Instruction::Text(s) => {
                 if s.len() > limits::MAX_INSTRUCTION_BYTES {
@@ -483,9 +557,9 @@ impl Pipeline {
                         max: limits::MAX_INSTRUCTION_BYTES,
                     });
                 }
-                ground(s, &hooks)?
+                ground(s, facts)?
             }
-            Instruction::Embedding(v) => self.table.ground_embedding(v, &hooks)?,
+            Instruction::Embedding(v) => self.table.ground_embedding(v, facts)?,
         };
         // The mug's current pose: given, or estimated from the cloud (DESIGN §3).
         let mug_pose = match q.mug_pose {
@@ -566,28 +640,28 @@ impl Pipeline {
         let validate_us = t0.elapsed().as_micros() as u64;
         let t1 = Instant::now();
         let mut prepared = Vec::new();
-        let mut slot: Vec<Option<usize>> = vec![None; n];
+        // Per query: its parts in `prepared` (one, or one per hook for "any
+        // hook" with a rack-general model) and the hook of each part.
+        let mut slot: Vec<Option<QueryParts>> = vec![None; n];
         for (i, (q, v)) in queries.iter().zip(&checked).enumerate() {
             let Some(v) = v else { continue };
             if expired(q) {
                 results[i] = Some(Err(PlanError::DeadlineExceeded(Stage::BeforeDiffusion)));
                 continue;
             }
-            // Grounding only returns labels of the rack's hooks, and load
-            // checks that each has an embedding; a miss is a bug of this query.
-            let Some(emb) = self.table.get(&v.label) else {
-                results[i] = Some(Err(PlanError::Internal(format!(
-                    "grounded label `{}` has no embedding",
-                    v.label
-                ))));
-                continue;
-            };
-            match self.sampler.prepare(&v.local, &q.rack, emb, q.k, q.seed) {
-                Ok(p) => {
-                    slot[i] = Some(prepared.len());
-                    prepared.push(p);
+            match self.prepare(q, v) {
+                Ok(parts) => {
+                    slot[i] = Some(
+                        parts
+                            .into_iter()
+                            .map(|(p, hook)| {
+                                prepared.push(p);
+                                (prepared.len() - 1, hook)
+                            })
+                            .collect(),
+                    );
                 }
-                Err(e) => results[i] = Some(Err(model_error(e))),
+                Err(e) => results[i] = Some(Err(e)),
             }
         }
         let encode_us = t1.elapsed().as_micros() as u64;
@@ -610,17 +684,35 @@ impl Pipeline {
         };
         let diffusion_us = t2.elapsed().as_micros() as u64;
         for (i, q) in queries.iter().enumerate() {
-            let (Some(s), Some(v)) = (slot[i], &checked[i]) else {
+            let (Some(parts), Some(v)) = (&slot[i], &checked[i]) else {
                 continue;
             };
-            let poses = match sampled[s].take() {
-                Some(Ok(p)) => p,
-                Some(Err(e)) => {
-                    results[i] = Some(Err(model_error(e)));
-                    continue;
+            let mut poses = Vec::with_capacity(q.k);
+            let mut failed = None;
+            for &(s, hook) in parts {
+                match sampled[s].take() {
+                    // A rack-general model answers in the hook's frame.
+                    Some(Ok(p)) => match hook {
+                        Some(h) => {
+                            let f = self.served[v.rack].frames[h];
+                            poses.extend(p.iter().map(|p| compose(&f, p)));
+                        }
+                        None => poses.extend(p),
+                    },
+                    Some(Err(e)) => {
+                        failed.get_or_insert(model_error(e));
+                    }
+                    None => {
+                        failed.get_or_insert(PlanError::Internal(
+                            "a part of this query was not sampled".into(),
+                        ));
+                    }
                 }
-                None => continue,
-            };
+            }
+            if let Some(e) = failed {
+                results[i] = Some(Err(e));
+                continue;
+            }
             if expired(q) {
                 results[i] = Some(Err(PlanError::DeadlineExceeded(Stage::AfterDiffusion)));
                 continue;
@@ -652,14 +744,60 @@ impl Pipeline {
             .collect()
     }
 
+    /// Encode one validated query for the shared diffusion: one part, or —
+    /// "any hook" with a rack-general model — one part per hook of the rack,
+    /// the K candidates dealt out in turn from hook `seed mod H`, each keeping
+    /// the RNG stream it has as a candidate of the whole query.
+    fn prepare(&self, q: &GoalQuery, v: &Valid) -> Result<Vec<(Prepared, Option<usize>)>, PlanError> {
+        let served = &self.served[v.rack];
+        match self.sampler.config.conditioning {
+            Conditioning::Sentence => {
+                // Grounding only returns labels of the rack's hooks, and load
+                // checks that each has an embedding; a miss is a bug of this query.
+                let emb = self.table.get(&v.label).ok_or_else(|| {
+                    PlanError::Internal(format!("grounded label `{}` has no embedding", v.label))
+                })?;
+                let key = Sampler::rack_key(&q.rack, None);
+                let p = self
+                    .sampler
+                    .prepare(&v.local, &key, emb, q.k, q.seed)
+                    .map_err(model_error)?;
+                Ok(vec![(p, None)])
+            }
+            Conditioning::Hook => {
+                let hooks: Vec<usize> = match v.hook {
+                    Some(h) => vec![h],
+                    None => (0..served.rack.hooks.len()).collect(),
+                };
+                let first = (q.seed % hooks.len() as u64) as usize;
+                let mut parts = Vec::with_capacity(hooks.len());
+                let mut stream = 0u64;
+                for j in 0..hooks.len() {
+                    let h = hooks[(first + j) % hooks.len()];
+                    let k = q.k / hooks.len() + usize::from(j < q.k % hooks.len());
+                    if k == 0 {
+                        continue;
+                    }
+                    let key = Sampler::rack_key(&q.rack, Some(h));
+                    let descriptor = &served.descriptors[h];
+                    let mut p = self
+                        .sampler
+                        .prepare(&v.local, &key, descriptor, k, q.seed)
+                        .map_err(model_error)?;
+                    p.first_stream = stream;
+                    stream += k as u64;
+                    parts.push((p, Some(h)));
+                }
+                Ok(parts)
+            }
+        }
+    }
+
     fn finish(&self, q: &GoalQuery, v: &Valid, poses: &[Pose]) -> Result<GoalAnswer, PlanError> {
         if self.config.inject_gdc_panic_seed == Some(q.seed) {
             panic!("injected fault: GDC of the request with seed {}", q.seed);
         }
-        let rack = self
-            .assets
-            .rack(&self.racks[v.rack])
-            .map_err(|e| PlanError::Internal(e.to_string()))?;
+        let rack = &self.served[v.rack].rack;
         let known = q.known_mug.as_ref().and_then(|id| {
             let cell = self.known.get(id)?;
             let mug = self.assets.mug(id).ok()?;
@@ -725,7 +863,7 @@ impl Pipeline {
         };
         Ok(GoalAnswer {
             candidates,
-            hook: v.hook.clone(),
+            hook: v.hook.map(|h| rack.hooks[h].label.clone()),
             handle_seen,
             timings: Timings::default(),
         })

@@ -11,6 +11,7 @@
 //! schedule, translation normalisation, encoder) and `model.bpk` (burnpack record).
 //! The backend is the burn `Device` passed in; the default is burn-flex on CPU.
 
+pub mod hook_frame;
 pub mod infer;
 pub mod kernel;
 pub mod net;
@@ -36,13 +37,36 @@ pub enum ModelKind {
     Regression,
 }
 
+/// What the network is told about the hook, and in which frame it works.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Conditioning {
+    /// The paper: a sentence embedding of the hook's label (or "arbitrary");
+    /// goal and rack cloud in the rack frame. Serves the racks it was trained on.
+    #[default]
+    Sentence,
+    /// Rack-general ([`hook_frame`]): the grounded hook's descriptor; goal and
+    /// rack cloud in that hook's frame. "Any hook" spreads the candidates over
+    /// the rack's hooks. Serves racks it has never seen.
+    Hook,
+}
+
+impl Conditioning {
+    pub fn is_sentence(&self) -> bool {
+        *self == Conditioning::Sentence
+    }
+}
+
 /// Everything needed to rebuild and use a trained network (`config.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainedConfig {
     pub kind: ModelKind,
+    /// Absent in the paper's models (sentence conditioning, rack frame).
+    #[serde(default, skip_serializing_if = "Conditioning::is_sentence")]
+    pub conditioning: Conditioning,
     pub net: DenoiserConfig,
     pub scheduler: SchedulerConfig,
-    /// Goal translations (rack frame) are normalised as (x − mean)/std per axis.
+    /// Goal translations (rack frame, or hook frame for [`Conditioning::Hook`]) are normalised as (x − mean)/std per axis.
     pub translation_mean: [Real; 3],
     pub translation_std: [Real; 3],
     /// Sentence encoder of the conditioning table (requests' own embeddings must match).

@@ -17,8 +17,11 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::geometry::{Pose, Vec3, pose, so3_exp};
+use crate::model::hook_frame::hook_frame;
 use crate::model::infer::{InferenceNet, Scratch, TokenTable};
-use crate::model::{Denoiser, ModelError, ModelKind, TrainedConfig, cloud_tensor, resample, state_features};
+use crate::model::{
+    Conditioning, Denoiser, ModelError, ModelKind, TrainedConfig, cloud_tensor, resample, state_features,
+};
 use crate::scene::Rack;
 use crate::schedule::{HybridScheduler, Noise};
 
@@ -30,6 +33,10 @@ pub struct Prepared {
     pub candidates: usize,
     /// Seed of this request's sampling streams (one stream per candidate).
     pub seed: u64,
+    /// Stream of the first candidate: a request split over several hooks
+    /// ("any hook" with a rack-general model) is several `Prepared`s whose
+    /// candidates keep the streams they would have as one request.
+    pub first_stream: u64,
 }
 
 impl Prepared {
@@ -104,12 +111,41 @@ impl Sampler {
         rack.sample_cloud(config.net.rack_points, &mut rng)
     }
 
-    /// Encode and cache one rack.
+    /// The rack clouds the model reads, with the key of each: the rack's
+    /// cloud in its frame (sentence conditioning), or the same cloud in the
+    /// frame of each of its hooks (hook conditioning).
+    pub fn rack_clouds(config: &TrainedConfig, rack: &Rack) -> Vec<(String, Vec<Vec3>)> {
+        let cloud = Self::rack_cloud(config, rack);
+        match config.conditioning {
+            Conditioning::Sentence => vec![(rack.meta.id.clone(), cloud)],
+            Conditioning::Hook => rack
+                .hooks
+                .iter()
+                .enumerate()
+                .map(|(h, hook)| {
+                    let f = hook_frame(hook);
+                    let local = cloud.iter().map(|&p| f.inverse_transform_point(p)).collect();
+                    (Self::rack_key(&rack.meta.id, Some(h)), local)
+                })
+                .collect(),
+        }
+    }
+
+    /// The cache key of a rack's token: the rack, or one of its hooks.
+    pub fn rack_key(rack: &str, hook: Option<usize>) -> String {
+        match hook {
+            None => rack.to_string(),
+            Some(h) => format!("{rack}#{h}"),
+        }
+    }
+
+    /// Encode and cache one rack (every hook's view of it, for hook conditioning).
     pub fn add_rack(&mut self, rack: &Rack) {
-        let cloud = Self::rack_cloud(&self.config, rack);
-        let token = self.model.rack_token(cloud_tensor(&[cloud], &self.device));
-        let token = token.into_data().try_to_vec::<f32>().expect("f32 rack token");
-        self.rack_tokens.insert(rack.meta.id.clone(), token);
+        for (key, cloud) in Self::rack_clouds(&self.config, rack) {
+            let token = self.model.rack_token(cloud_tensor(&[cloud], &self.device));
+            let token = token.into_data().try_to_vec::<f32>().expect("f32 rack token");
+            self.rack_tokens.insert(key, token);
+        }
     }
 
     /// The reverse-diffusion scheduler (fixed at load: the time tables follow it).
@@ -122,7 +158,8 @@ impl Sampler {
     }
 
     /// Encode a request: the mug cloud in the mug frame (resampled to the
-    /// model's size), the rack id, the instruction embedding.
+    /// model's size), the rack's key ([`Sampler::rack_key`]), the conditioning
+    /// vector (the instruction embedding, or the hook's descriptor).
     pub fn prepare(
         &self,
         mug_cloud: &[Vec3],
@@ -173,6 +210,7 @@ impl Sampler {
             tokens: self.fast.token_table(&context),
             candidates,
             seed,
+            first_stream: 0,
         })
     }
 
@@ -231,7 +269,7 @@ impl Sampler {
     /// The candidate's own RNG stream.
     fn rng(requests: &[Prepared], (i, c): (usize, usize)) -> ChaCha8Rng {
         let mut rng = ChaCha8Rng::seed_from_u64(requests[i].seed);
-        rng.set_stream(c as u64);
+        rng.set_stream(requests[i].first_stream + c as u64);
         rng
     }
 

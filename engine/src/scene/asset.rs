@@ -16,6 +16,7 @@ use crate::scene::SceneError;
 use crate::scene::mesh::TriMesh;
 use crate::scene::mug::{MugParams, MugSplit};
 use crate::scene::rack::{RackParams, Section};
+use crate::scene::rack_family::RackSplit;
 use crate::scene::sensor::RayMesh;
 use crate::scene::solid::{ConvexPart, Solid, VoxelGrid};
 
@@ -81,6 +82,9 @@ pub struct MugMeta {
 #[serde(deny_unknown_fields)]
 pub struct HookMeta {
     pub label: String,
+    /// Names the rack's owner gave the hook ("blue"), which instructions may use.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub names: Vec<String>,
     /// From the post surface to the tip (rack frame).
     pub centreline: Vec<P3>,
     pub section: Section,
@@ -93,7 +97,17 @@ pub struct RackMeta {
     pub format: u32,
     pub id: String,
     pub mesh: String,
-    pub params: RackParams,
+    /// The generator's parameters; absent for a user's imported mesh.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<RackParams>,
+    /// Horizontal direction from the rack toward a viewer at its front (what
+    /// "left" and "right" are seen from), when given at import; a generated
+    /// rack's front follows from its mount ([`Rack::right`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub front: Option<P3>,
+    /// Which set the rack belongs to (absent: one of the paper's racks).
+    #[serde(default, skip_serializing_if = "RackSplit::is_paper")]
+    pub split: RackSplit,
     pub hooks: Vec<HookMeta>,
     pub parts: Vec<Vec<P3>>,
 }
@@ -572,18 +586,26 @@ impl Mug {
 impl Rack {
     /// Generate a procedural rack (rounded exactly as it will be stored).
     pub fn generate(params: &RackParams) -> Result<Rack, SceneError> {
+        Rack::generate_in(params, RackSplit::Paper)
+    }
+
+    /// Generate a procedural rack of a split.
+    pub fn generate_in(params: &RackParams, split: RackSplit) -> Result<Rack, SceneError> {
         let g = params.build();
         let meta = RackMeta {
             format: ASSET_FORMAT,
             id: params.id.clone(),
             mesh: format!("{}.obj", params.id),
-            params: params.clone(),
+            params: Some(params.clone()),
+            front: None,
+            split,
             hooks: params
                 .hooks
                 .iter()
                 .zip(&g.centrelines)
                 .map(|(h, c)| HookMeta {
                     label: h.label.clone(),
+                    names: Vec::new(),
                     centreline: c.iter().map(|&p| to_p3(p)).collect(),
                     section: h.section,
                 })
@@ -597,7 +619,7 @@ impl Rack {
         Rack::from_meta(meta, round_mesh(&g.mesh), Path::new(&params.id))
     }
 
-    fn from_meta(meta: RackMeta, mesh: TriMesh, path: &Path) -> Result<Rack, SceneError> {
+    pub(crate) fn from_meta(meta: RackMeta, mesh: TriMesh, path: &Path) -> Result<Rack, SceneError> {
         let solid = build_solid(&meta.parts, path)?;
         let voxels = solid.voxelize(VOXEL_CELL);
         let hooks = meta
@@ -635,6 +657,27 @@ impl Rack {
             self.meta.id, self.meta.id
         );
         write_pair(dir, &self.meta.id, &self.mesh, &header, &self.meta)
+    }
+
+    /// The horizontal direction to a viewer's right when they stand at the
+    /// rack's front (what "left" and "right" of an instruction mean): a wall
+    /// rack's front is where its hooks point (+x), so right is +y; a standing
+    /// rack's front is its −y side, so right is +x (the paper's hooks leave
+    /// toward +x and −x: right and left).
+    pub fn right(&self) -> Vec3 {
+        if let Some(f) = &self.meta.front {
+            let f = to_vec(f);
+            return Vec3::new(-f.y, f.x, 0.0).normalize_or(Vec3::X);
+        }
+        match self.meta.params.as_ref().map(|p| p.mount) {
+            Some(crate::scene::rack::Mount::Wall) => Vec3::Y,
+            _ => Vec3::X,
+        }
+    }
+
+    /// The owner's names of hook `i`.
+    pub fn hook_names(&self, i: usize) -> &[String] {
+        self.meta.hooks.get(i).map_or(&[], |h| h.names.as_slice())
     }
 
     /// Index of the hook with this label.

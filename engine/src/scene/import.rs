@@ -54,7 +54,7 @@ pub enum Units {
 }
 
 impl Units {
-    fn scale(self) -> Option<Real> {
+    pub(crate) fn scale(self) -> Option<Real> {
         match self {
             Units::Auto => None,
             Units::Metres => Some(1.0),
@@ -63,7 +63,7 @@ impl Units {
         }
     }
 
-    fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Units::Auto => "auto",
             Units::Metres => "m",
@@ -808,7 +808,7 @@ fn newell(pts: &[Vec3]) -> Vec3 {
 /// holds no volume and is dropped. Returns the [`Parts`]; a shell parry's decomposition itself panics on is an error (the
 /// caller retries once on a finer grid). The panic is caught, not silenced:
 /// a command line that wants a quiet terminal sets its own panic hook.
-fn decompose(shells: &[TriMesh], resolution: u32) -> Result<Parts, String> {
+pub(crate) fn decompose(shells: &[TriMesh], resolution: u32) -> Result<Parts, String> {
     use crate::scene::solid::{ConvexPart, Solid};
     let params = parry3d::transformation::vhacd::VHACDParameters {
         resolution,
@@ -848,10 +848,10 @@ fn decompose(shells: &[TriMesh], resolution: u32) -> Result<Parts, String> {
 
 /// A decomposition: each part's hull points as stored, the solid they make,
 /// and how many flat slivers were dropped.
-struct Parts {
-    points: Vec<Vec<P3>>,
-    solid: crate::scene::solid::Solid,
-    dropped: usize,
+pub(crate) struct Parts {
+    pub(crate) points: Vec<Vec<P3>>,
+    pub(crate) solid: crate::scene::solid::Solid,
+    pub(crate) dropped: usize,
 }
 
 /// The handle opening found in the slice.

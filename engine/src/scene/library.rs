@@ -13,6 +13,7 @@ use crate::scene::SceneError;
 use crate::scene::asset::{ASSET_FORMAT, Mug, Rack, write_file};
 use crate::scene::mug::{HandleShape, MugRegion, MugSplit};
 use crate::scene::rack::standard_racks;
+use crate::scene::rack_family::{RackSplit, family_rack};
 
 /// The committed library: a broad family of training mugs, unseen instances
 /// of that family (≥ 20), and out-of-family mugs (≥ 5), all procedural.
@@ -36,7 +37,20 @@ pub struct Index {
     pub format: u32,
     pub seed: u64,
     pub mugs: Vec<IndexEntry>,
+    /// The paper's racks, loaded with the library.
     pub racks: Vec<String>,
+    /// The broad rack family (issue #18), loaded on demand
+    /// ([`AssetLibrary::load_family`]): a daemon serving the paper's racks
+    /// should not build a hundred racks' grids at start.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub family_racks: Vec<RackEntry>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RackEntry {
+    pub id: String,
+    pub split: RackSplit,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -52,8 +66,20 @@ pub struct AssetLibrary {
     pub root: PathBuf,
     pub seed: u64,
     pub mugs: Vec<Mug>,
+    /// The paper's racks.
     pub racks: Vec<Rack>,
+    /// The rack family's index entries (ids and splits; not loaded).
+    pub family: Vec<RackEntry>,
+    /// Family racks generated in memory ([`AssetLibrary::with_family`]) and
+    /// not yet written: [`AssetLibrary::write`] writes them.
+    pub generated_family: Vec<Rack>,
 }
+
+/// The committed rack family: training racks, unseen instances (≥ 10) and
+/// out-of-family racks.
+pub const DEFAULT_TRAIN_RACKS: usize = 120;
+pub const DEFAULT_UNSEEN_RACKS: usize = 12;
+pub const DEFAULT_OUT_OF_FAMILY_RACKS: usize = 6;
 
 /// Id of the `i`-th mug of a split.
 pub fn mug_id(split: MugSplit, i: usize) -> String {
@@ -129,7 +155,83 @@ impl AssetLibrary {
             seed,
             mugs,
             racks,
+            family: Vec::new(),
+            generated_family: Vec::new(),
         })
+    }
+
+    /// Add the rack family, generated from the library's seed (each rack from
+    /// its own stream, in parallel).
+    pub fn with_family(
+        mut self,
+        train: usize,
+        unseen: usize,
+        out_of_family: usize,
+    ) -> Result<AssetLibrary, SceneError> {
+        use rayon::prelude::*;
+        let which: Vec<(RackSplit, usize)> = (0..train)
+            .map(|i| (RackSplit::Train, i))
+            .chain((0..unseen).map(|i| (RackSplit::Unseen, i)))
+            .chain((0..out_of_family).map(|i| (RackSplit::OutOfFamily, i)))
+            .collect();
+        let seed = self.seed;
+        let racks = which
+            .par_iter()
+            .map(|&(split, i)| Rack::generate_in(&family_rack(seed, split, i), split))
+            .collect::<Result<Vec<_>, _>>()?;
+        self.family = racks
+            .iter()
+            .map(|r| RackEntry {
+                id: r.meta.id.clone(),
+                split: r.meta.split,
+            })
+            .collect();
+        self.generated_family = racks;
+        Ok(self)
+    }
+
+    /// The family racks of the given splits, loaded from the library's folder
+    /// (or the ones generated in memory), in index order.
+    pub fn load_family(&self, splits: &[RackSplit]) -> Result<Vec<Rack>, SceneError> {
+        use rayon::prelude::*;
+        if !self.generated_family.is_empty() {
+            return Ok(self
+                .generated_family
+                .iter()
+                .filter(|r| splits.contains(&r.meta.split))
+                .cloned()
+                .collect());
+        }
+        self.family
+            .iter()
+            .filter(|e| splits.contains(&e.split))
+            .collect::<Vec<_>>()
+            .par_iter()
+            .map(|e| Rack::load(&self.root.join("racks").join(format!("{}.json", e.id))))
+            .collect()
+    }
+
+    /// A rack of the family by id, loaded from the library's folder, or an
+    /// error listing the paper's and the family's ids.
+    pub fn load_family_rack(&self, id: &str) -> Result<Rack, SceneError> {
+        match self.family.iter().find(|e| e.id == id) {
+            Some(e) => {
+                if let Some(r) = self.generated_family.iter().find(|r| r.meta.id == id) {
+                    return Ok(r.clone());
+                }
+                Rack::load(&self.root.join("racks").join(format!("{}.json", e.id)))
+            }
+            None => Err(SceneError::UnknownAsset {
+                kind: "rack",
+                id: id.into(),
+                valid: self
+                    .racks
+                    .iter()
+                    .map(|r| r.meta.id.clone())
+                    .chain(self.family.iter().map(|e| e.id.clone()))
+                    .collect(),
+            }),
+        }
     }
 
     /// Write every asset and `index.json` under `root`. Returns the files written.
@@ -138,7 +240,7 @@ impl AssetLibrary {
         for m in &self.mugs {
             files.extend(m.write(&root.join("mugs"))?);
         }
-        for r in &self.racks {
+        for r in self.racks.iter().chain(&self.generated_family) {
             files.extend(r.write(&root.join("racks"))?);
         }
         let index = Index {
@@ -153,6 +255,7 @@ impl AssetLibrary {
                 })
                 .collect(),
             racks: self.racks.iter().map(|r| r.meta.id.clone()).collect(),
+            family_racks: self.family.clone(),
         };
         let path = root.join("index.json");
         let mut text = serde_json::to_string_pretty(&index).expect("index serialises");
@@ -214,6 +317,8 @@ impl AssetLibrary {
             seed: index.seed,
             mugs,
             racks,
+            family: index.family_racks,
+            generated_family: Vec::new(),
         })
     }
 

@@ -17,6 +17,8 @@ pub mod library;
 pub mod mesh;
 pub mod mug;
 pub mod rack;
+pub mod rack_family;
+pub mod rack_import;
 pub mod sensor;
 pub mod solid;
 pub mod success;

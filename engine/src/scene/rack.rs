@@ -1,9 +1,12 @@
-//! The five procedural racks (DESIGN §7): a base, a post and two hooks whose
-//! difference is what the instruction names.
+//! Procedural racks (DESIGN §7): a mount (a base plate and a post, a mug-tree
+//! disc and a post, or a wall board) and hooks leaving it. The paper's five
+//! racks ([`standard_racks`]) are a plate, a post and two hooks whose
+//! difference is what the instruction names; the broad family of
+//! [`crate::scene::rack_family`] varies everything.
 //!
-//! Rack frame: origin at the centre of the base footprint, +z up. The two
-//! hooks leave the post in opposite directions (+x and −x) so a mug hanging on
-//! one never touches the other.
+//! Rack frame: origin at the centre of the base footprint, +z up. The paper's
+//! two hooks leave the post in opposite directions (+x and −x) so a mug
+//! hanging on one never touches the other.
 
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +33,18 @@ pub enum Section {
     },
 }
 
+/// As the tables print it: `round r=5.0mm`, `rect 12x8mm`.
+impl std::fmt::Display for Section {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Section::Round { radius } => write!(f, "round r={:.1}mm", radius * 1e3),
+            Section::Rect { width, thickness } => {
+                write!(f, "rect {:.0}x{:.0}mm", width * 1e3, thickness * 1e3)
+            }
+        }
+    }
+}
+
 impl Section {
     /// Radius of the circle that bounds the section.
     pub fn bounding_radius(&self) -> Real {
@@ -37,6 +52,32 @@ impl Section {
             Section::Round { radius } => radius,
             Section::Rect { width, thickness } => 0.5 * (width * width + thickness * thickness).sqrt(),
         }
+    }
+}
+
+fn is_zero(v: &Real) -> bool {
+    *v == 0.0
+}
+
+/// What the hooks leave from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mount {
+    /// A box base plate (`base_half`) and a round post (the paper's racks).
+    #[default]
+    Plate,
+    /// A mug tree: a round disc base of radius `base_half[0]`, thickness
+    /// `2 · base_half[2]`, and a round post.
+    Disc,
+    /// A wall board: a vertical box of half-thickness `post_radius` (along x),
+    /// half-width `base_half[1]` (along y) and height `post_height`; hooks
+    /// leave its front face (+x) at their `lateral` offsets. No base.
+    Wall,
+}
+
+impl Mount {
+    fn is_plate(&self) -> bool {
+        *self == Mount::Plate
     }
 }
 
@@ -56,7 +97,18 @@ pub struct HookParams {
     /// Rod length from the post surface to the tip, along the centreline (m).
     pub length: Real,
     pub section: Section,
+    /// Extra upward bend over the last [`TIP_FRACTION`] of the rod (degrees;
+    /// a J-shaped tip). 0 for the paper's racks.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tip_deg: Real,
+    /// Horizontal offset of the root perpendicular to the hook's direction
+    /// (m; where along a wall board it leaves). 0 on a post.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lateral: Real,
 }
+
+/// The share of the rod's length that a J tip's extra bend spans.
+pub const TIP_FRACTION: Real = 0.25;
 
 /// Parameters of a rack.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,6 +119,9 @@ pub struct RackParams {
     pub post_radius: Real,
     pub post_height: Real,
     pub hooks: Vec<HookParams>,
+    /// The paper's racks stand on a plate; the family also has discs and walls.
+    #[serde(default, skip_serializing_if = "Mount::is_plate")]
+    pub mount: Mount,
 }
 
 /// Generated geometry of a rack.
@@ -89,6 +144,8 @@ fn hook(label: &str, height: Real, azimuth_deg: Real) -> HookParams {
         bend_deg: 0.0,
         length: 0.13,
         section: ROD,
+        tip_deg: 0.0,
+        lateral: 0.0,
     }
 }
 
@@ -100,6 +157,7 @@ pub fn standard_racks() -> Vec<RackParams> {
         post_radius: 0.012,
         post_height: 0.42,
         hooks: vec![a, b],
+        mount: Mount::Plate,
     };
     vec![
         rack(
@@ -160,26 +218,31 @@ impl HookParams {
     /// The rod climbs at `tilt_deg` and bends upward uniformly by `bend_deg`.
     fn centreline_from(&self, post_radius: Real, from_axis: bool) -> Vec<Vec3> {
         let d = self.direction();
-        let n = if self.bend_deg.abs() > 0.0 {
+        let n = if self.bend_deg.abs() > 0.0 || self.tip_deg.abs() > 0.0 {
             CURVED_POINTS
         } else {
             STRAIGHT_POINTS
         };
-        let root = Vec3::new(0.0, 0.0, self.height) + d * post_radius;
+        let axis_point = Vec3::new(0.0, 0.0, self.height) + Vec3::Z.cross(d) * self.lateral;
+        let root = axis_point + d * post_radius;
         let step = self.length / (n - 1) as Real;
         let mut pts = Vec::with_capacity(n + 1);
         if from_axis {
             // Halfway into the post: anchored in it, and never on the axis where the
             // caps of two hooks at one height would share a vertex.
-            pts.push(Vec3::new(0.0, 0.0, self.height) + d * (0.5 * post_radius));
+            pts.push(axis_point + d * (0.5 * post_radius));
         }
         let mut p = root;
         pts.push(p);
         let tilt = self.tilt_deg.to_radians();
         let bend = self.bend_deg.to_radians();
+        let tip = self.tip_deg.to_radians();
         for i in 1..n {
-            // Elevation of segment i: tilt plus the bend accumulated so far (midpoint rule).
-            let elev = tilt + bend * ((i as Real - 0.5) / (n - 1) as Real);
+            // Elevation of segment i: tilt plus the bend accumulated so far (midpoint
+            // rule), plus the J tip's bend over the last TIP_FRACTION of the rod.
+            let u = (i as Real - 0.5) / (n - 1) as Real;
+            let tip_part = ((u - (1.0 - TIP_FRACTION)) / TIP_FRACTION).clamp(0.0, 1.0);
+            let elev = tilt + bend * u + tip * tip_part;
             p += (d * elev.cos() + Vec3::Z * elev.sin()) * step;
             pts.push(p);
         }
@@ -193,28 +256,41 @@ impl HookParams {
 }
 
 impl RackParams {
-    pub fn build(&self) -> RackGeometry {
+    /// The mount's shells and convex parts.
+    fn mount_parts(&self) -> (TriMesh, Vec<Vec<Vec3>>) {
         let [bx, by, bz] = self.base_half;
-        let base = box_mesh(Vec3::new(0.0, 0.0, bz), Vec3::new(bx, by, bz));
-        let mut part_points = vec![base.vertices.clone()];
-        let mut mesh = base;
-        let (post, rings) = revolve(
-            &[
-                (0.0, 0.0),
-                (self.post_radius, 0.0),
-                (self.post_radius, self.post_height),
-                (0.0, self.post_height),
-            ],
-            ROUND_SEGMENTS,
-        );
-        part_points.push(
-            rings[1]
+        let round = |r: Real, z0: Real, z1: Real| {
+            let (m, rings) = revolve(&[(0.0, z0), (r, z0), (r, z1), (0.0, z1)], ROUND_SEGMENTS);
+            let pts = rings[1]
                 .iter()
                 .chain(rings[2].iter())
-                .map(|&i| post.vertices[i as usize])
-                .collect(),
-        );
+                .map(|&i| m.vertices[i as usize])
+                .collect::<Vec<_>>();
+            (m, pts)
+        };
+        let (mut mesh, mut part_points) = match self.mount {
+            Mount::Plate => {
+                let base = box_mesh(Vec3::new(0.0, 0.0, bz), Vec3::new(bx, by, bz));
+                (base.clone(), vec![base.vertices])
+            }
+            Mount::Disc => {
+                let (m, pts) = round(bx, 0.0, 2.0 * bz);
+                (m, vec![pts])
+            }
+            Mount::Wall => {
+                let h = 0.5 * self.post_height;
+                let board = box_mesh(Vec3::new(0.0, 0.0, h), Vec3::new(self.post_radius, by, h));
+                return (board.clone(), vec![board.vertices]);
+            }
+        };
+        let (post, pts) = round(self.post_radius, 0.0, self.post_height);
+        part_points.push(pts);
         mesh.append(&post);
+        (mesh, part_points)
+    }
+
+    pub fn build(&self) -> RackGeometry {
+        let (mut mesh, mut part_points) = self.mount_parts();
         let mut centrelines = Vec::new();
         for h in &self.hooks {
             // The solid rod starts on the post axis so it is anchored in the post.
