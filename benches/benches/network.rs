@@ -21,6 +21,7 @@ use std::hint::black_box;
 fn config() -> TrainedConfig {
     TrainedConfig {
         kind: ModelKind::Diffusion,
+        conditioning: Default::default(),
         net: DenoiserConfig::new(),
         scheduler: SchedulerConfig::default_for(50),
         translation_mean: [0.0; 3],

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use burn::prelude::Device;
 use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::pipeline::{Pipeline, PipelineConfig};
-use lhgd_engine::scene::{AssetLibrary, Mug};
+use lhgd_engine::scene::{AssetLibrary, Mug, Rack};
 use lhgd_engine::schedule::hybrid::TranslationRenoise;
 use lhgd_shared::limits;
 use serde::Deserialize;
@@ -29,7 +29,10 @@ pub struct Config {
     /// Worker threads for diffusion and GDC (0 = all cores).
     #[serde(default)]
     pub threads: usize,
-    /// Racks served, by asset id.
+    /// Racks served: ids of the assets folder (the paper's racks or the rack
+    /// family's), or paths to a rack's `.json` written by `lhgd rack import`
+    /// (relative to this file), loaded at start. A rack the weights were not
+    /// trained on needs a rack-general model (`assets/weights/lhgd_racks`).
     pub racks: Vec<String>,
     /// Mugs a request may name as known (their meshes serve GDC): ids of the
     /// assets folder, `"*"` for all of them, or paths to a mug's `.json`
@@ -151,7 +154,7 @@ pub enum ConfigError {
     },
 }
 
-/// Whether a `known_mugs` entry is a path to a mug's JSON rather than an id.
+/// Whether a `known_mugs` (or `racks`) entry is a path to an asset's JSON rather than an id.
 pub fn is_mug_path(entry: &str) -> bool {
     entry.to_ascii_lowercase().ends_with(".json")
 }
@@ -177,7 +180,7 @@ impl Config {
         let base = path.parent().unwrap_or(Path::new("."));
         config.assets = base.join(&config.assets);
         config.weights = base.join(&config.weights);
-        for m in &mut config.known_mugs {
+        for m in config.known_mugs.iter_mut().chain(config.racks.iter_mut()) {
             if is_mug_path(m) {
                 *m = base.join(&*m).to_string_lossy().into_owned();
             }
@@ -269,8 +272,18 @@ impl Config {
             path: path.to_path_buf(),
             source,
         })?;
-        for id in &self.racks {
-            assets.rack(id).map_err(|source| ConfigError::Assets {
+        for entry in &self.racks {
+            // A rack by path (a user's `lhgd rack import` JSON) or by id (the
+            // paper's racks, or the rack family's).
+            let found = if is_mug_path(entry) {
+                Rack::load(Path::new(entry)).map(|_| ())
+            } else {
+                assets
+                    .rack(entry)
+                    .map(|_| ())
+                    .or_else(|_| assets.load_family_rack(entry).map(|_| ()))
+            };
+            found.map_err(|source| ConfigError::Assets {
                 path: path.to_path_buf(),
                 source,
             })?;
@@ -328,7 +341,13 @@ impl Config {
         PipelineConfig {
             assets: self.assets.clone(),
             weights: self.weights.clone(),
-            racks: self.racks.clone(),
+            racks: self.racks.iter().filter(|r| !is_mug_path(r)).cloned().collect(),
+            rack_files: self
+                .racks
+                .iter()
+                .filter(|r| is_mug_path(r))
+                .map(PathBuf::from)
+                .collect(),
             known_mugs: self.known_mugs.clone(),
             steps: Some(self.diffusion.steps),
             gdc: self.gdc.clone(),

@@ -197,7 +197,7 @@ mod tests {
 
     #[test]
     fn shipped_configs_pass_every_stage() {
-        for name in ["rack.toml", "small.toml"] {
+        for name in ["rack.toml", "small.toml", "racks.toml"] {
             let p = repo().join("configs").join(name);
             let c = Config::read(&p).unwrap();
             let checked = c.check(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -308,5 +308,55 @@ mod tests {
         );
         let err = check("[\"mine/nope.json\"]").err().unwrap().to_string();
         assert!(err.contains("nope.json"), "{err}");
+    }
+
+    #[test]
+    fn racks_by_path_are_served_by_a_rack_general_model_only() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("mine")).unwrap();
+        // A held-out rack's files under a new id, as `lhgd rack import --out` writes them.
+        let lib = lhgd_engine::scene::AssetLibrary::load(&repo().join("assets")).unwrap();
+        let mut rack = lib.load_family_rack("rack_unseen_001").unwrap();
+        rack.meta.id = "my_rack".into();
+        rack.meta.mesh = "my_rack.obj".into();
+        rack.meta.params = None;
+        rack.meta.split = lhgd_engine::scene::rack_family::RackSplit::User;
+        rack.write(&dir.path().join("mine")).unwrap();
+        let assets = repo().join("assets").display().to_string();
+        let check = |weights: &str, racks: &str| {
+            let p = dir.path().join("c.toml");
+            let weights = repo().join("assets/weights").join(weights).display().to_string();
+            std::fs::write(
+                &p,
+                format!("assets = \"{assets}\"\nweights = \"{weights}\"\nracks = {racks}\n"),
+            )
+            .unwrap();
+            Config::read(&p)?.check(&p)
+        };
+        let c = check(
+            "lhgd_racks",
+            "[\"rack_height\", \"rack_unseen_002\", \"mine/my_rack.json\"]",
+        )
+        .unwrap();
+        assert_eq!(c.pipeline.racks(), ["rack_height", "rack_unseen_002", "my_rack"]);
+        // The paper's model has no embedding for a hook it never saw.
+        let err = check("lhgd", "[\"mine/my_rack.json\"]")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("my_rack") && err.contains("rack-general"), "{err}");
+        let err = check("lhgd_racks", "[\"mine/nope.json\"]")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("nope.json"), "{err}");
+        let err = check(
+            "lhgd_racks",
+            "[\"rack_height\", \"mine/my_rack.json\", \"mine/my_rack.json\"]",
+        )
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(err.contains("served twice"), "{err}");
     }
 }

@@ -41,6 +41,9 @@ enum Command {
     Train(cmd::train::Args),
     /// Your own mug: `lhgd mug import my_mug.stl` makes it a known mug.
     Mug(cmd::mug::Args),
+    /// Your own rack: `lhgd rack import my_rack.obj` (hooks listed in my_rack.hooks.json)
+    /// makes it a rack a rack-general model serves; `lhgd rack example` writes one to try.
+    Rack(cmd::rack::Args),
     /// Render the physics demonstrations of one rack (demos.png, a panel per hook).
     ShowDemos(cmd::show_scene::DemoView),
     /// Render every rack with a mug hung on each hook (scene.png, optional scene.obj).
@@ -56,6 +59,7 @@ fn main() -> ExitCode {
         Command::Dataset(a) => cmd::dataset::run(&a),
         Command::Train(a) => cmd::train::run(&a),
         Command::Mug(a) => cmd::mug::run(&a),
+        Command::Rack(a) => cmd::rack::run(&a),
         Command::ShowDemos(a) => cmd::show_scene::run_demos(&a),
         Command::ShowScene(a) => cmd::show_scene::run(&a),
     };

@@ -21,11 +21,12 @@ use lhgd_engine::geometry::{
     Pose, Real, Vec3, compose, inverse, pose, pose_from_array, random_rotation, so3_log,
 };
 use lhgd_engine::language::{ARBITRARY, EmbeddingTable};
+use lhgd_engine::model::hook_frame::{DESCRIPTOR_LEN, hook_descriptor, hook_frame};
 use lhgd_engine::model::{
-    self, Denoiser, DenoiserConfig, ModelKind, Sampler, TrainedConfig, cloud_tensor, resample,
+    self, Conditioning, Denoiser, DenoiserConfig, ModelKind, Sampler, TrainedConfig, cloud_tensor, resample,
 };
-use lhgd_engine::scene::AssetLibrary;
 use lhgd_engine::scene::mug::MugSplit;
+use lhgd_engine::scene::{AssetLibrary, Rack};
 use lhgd_engine::schedule::{HybridScheduler, SchedulerConfig};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
@@ -33,6 +34,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::dataset::file::Dataset;
 use crate::dataset::samples::{CloudOptions, observe};
+use crate::dataset::{RackSet, dataset_racks};
 
 /// Training settings.
 #[derive(Debug, Clone)]
@@ -60,14 +62,71 @@ pub struct TrainOptions {
     pub quiet: bool,
 }
 
-/// One training item: which mug and rack, which hook label, the canonical goal.
+/// One training item: which mug and rack view, which hook, the canonical goal.
 #[derive(Debug, Clone)]
 struct Item {
     mug: usize,
-    rack: usize,
+    /// Index of the rack cloud the network reads ([`Racks::views`]).
+    view: usize,
     label: String,
+    /// The hook's descriptor (hook conditioning), else `None`.
+    descriptor: Option<Vec<f32>>,
+    /// The goal in the rack frame (sentence) or the hook's frame (hook).
     goal: Pose,
     cloud: CloudOptions,
+}
+
+/// The racks a model trains on and the clouds it reads of them: one per rack
+/// (sentence conditioning, the paper's racks) or one per hook of each
+/// training rack of the family, in that hook's frame (hook conditioning).
+struct Racks {
+    conditioning: Conditioning,
+    racks: Vec<Rack>,
+    /// (rack, hook) of each view; the hook is `None` for sentence conditioning.
+    views: Vec<(usize, Option<usize>)>,
+}
+
+impl Racks {
+    /// The racks the datasets at `paths` were made on: the paper's, or the
+    /// rack family's training racks (never a held-out or paper rack: the
+    /// held-out guarantee for racks).
+    fn of(lib: &AssetLibrary, datasets: &[(PathBuf, Dataset)]) -> Result<Racks> {
+        let sets: Vec<RackSet> = datasets.iter().map(|(_, d)| d.racks).collect();
+        let paths: Vec<&PathBuf> = datasets.iter().map(|(p, _)| p).collect();
+        let family = sets.contains(&RackSet::Family);
+        if family && sets.contains(&RackSet::Paper) {
+            bail!(
+                "{:?}: datasets of the paper's racks and of the rack family cannot be mixed: the \
+                 paper's racks are test racks of a rack-general model",
+                paths
+            );
+        }
+        let (conditioning, racks) = if family {
+            (Conditioning::Hook, dataset_racks(lib, RackSet::Family)?)
+        } else {
+            (Conditioning::Sentence, lib.racks.clone())
+        };
+        let views = match conditioning {
+            Conditioning::Sentence => (0..racks.len()).map(|r| (r, None)).collect(),
+            Conditioning::Hook => racks
+                .iter()
+                .enumerate()
+                .flat_map(|(r, rack)| (0..rack.hooks.len()).map(move |h| (r, Some(h))))
+                .collect(),
+        };
+        Ok(Racks {
+            conditioning,
+            racks,
+            views,
+        })
+    }
+
+    fn clouds(&self, cfg: &TrainedConfig) -> Vec<Vec<Vec3>> {
+        self.racks
+            .iter()
+            .flat_map(|r| Sampler::rack_clouds(cfg, r).into_iter().map(|(_, c)| c))
+            .collect()
+    }
 }
 
 /// Per-epoch record written to `loss.csv`.
@@ -120,15 +179,26 @@ pub fn mug_digest(m: &lhgd_engine::scene::Mug) -> String {
 struct Provenance {
     /// Every mug a training or validation sample names: id → [`mug_digest`].
     mugs: std::collections::BTreeMap<String, String>,
+    /// Every rack a sample names: id → [`rack_digest`].
+    racks: std::collections::BTreeMap<String, String>,
     /// One entry per dataset file: path, variant, seed, sensor options.
     datasets: Vec<serde_json::Value>,
 }
 
-fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<Item>, Provenance)> {
+/// A stable digest of a rack's identity and shape, as [`mug_digest`] is of a mug's.
+pub fn rack_digest(r: &Rack) -> String {
+    let shape = serde_json::to_string(&r.meta.params).expect("params serialise");
+    format!("{:016x}", fnv1a(r.meta.id.bytes().chain(shape.into_bytes())))
+}
+
+fn load_items(
+    lib: &AssetLibrary,
+    racks: &Racks,
+    datasets: &[(PathBuf, Dataset)],
+) -> Result<(Vec<Item>, Vec<Item>, Provenance)> {
     let (mut train, mut val) = (Vec::new(), Vec::new());
     let mut prov = Provenance::default();
-    for p in paths {
-        let d = Dataset::read(p)?;
+    for (p, d) in datasets {
         prov.datasets.push(serde_json::json!({
             "path": p.display().to_string(),
             "variant": d.variant,
@@ -158,28 +228,65 @@ fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<I
                     s.mug
                 );
             }
-            let rack = lib
+            // Only the racks this model may train on are looked up: a sample
+            // naming a held-out (or, for a rack-general model, a paper) rack
+            // is refused here.
+            let rack = racks
                 .racks
                 .iter()
                 .position(|r| r.meta.id == s.rack)
                 .with_context(|| {
                     format!(
-                        "{}: sample names rack `{}` not in the assets",
+                        "{}: sample names rack `{}`, which is not a {} rack of the assets; held-out \
+                         racks (and, for a rack-general model, the paper's test racks) are never \
+                         trained on. Regenerate the dataset with `lhgd dataset`",
                         p.display(),
-                        s.rack
+                        s.rack,
+                        match racks.conditioning {
+                            Conditioning::Sentence => "paper",
+                            Conditioning::Hook => "training-family",
+                        }
                     )
                 })?;
             prov.mugs
                 .entry(s.mug.clone())
                 .or_insert_with(|| mug_digest(&lib.mugs[mug]));
+            prov.racks
+                .entry(s.rack.clone())
+                .or_insert_with(|| rack_digest(&racks.racks[rack]));
             let goal = compose(
                 &inverse(&pose_from_array(s.rack_pose)?),
                 &pose_from_array(s.goal)?,
             );
+            let (view, descriptor, goal) = match racks.conditioning {
+                Conditioning::Sentence => (rack, None, goal),
+                Conditioning::Hook => {
+                    let Some(hook) = racks.racks[rack].hooks.get(s.hook) else {
+                        bail!(
+                            "{}: sample names hook {} of rack `{}`, which has {}",
+                            p.display(),
+                            s.hook,
+                            s.rack,
+                            racks.racks[rack].hooks.len()
+                        );
+                    };
+                    let view = racks
+                        .views
+                        .iter()
+                        .position(|&v| v == (rack, Some(s.hook)))
+                        .expect("every hook of a training rack has a view");
+                    (
+                        view,
+                        Some(hook_descriptor(hook)),
+                        compose(&inverse(&hook_frame(hook)), &goal),
+                    )
+                }
+            };
             let item = Item {
                 mug,
-                rack,
+                view,
                 label: s.label.clone(),
+                descriptor,
                 goal,
                 cloud: d.cloud,
             };
@@ -193,7 +300,7 @@ fn load_items(lib: &AssetLibrary, paths: &[PathBuf]) -> Result<(Vec<Item>, Vec<I
     if train.is_empty() {
         bail!(
             "no training samples in {:?}; make a dataset with `lhgd dataset`",
-            paths
+            datasets.iter().map(|(p, _)| p).collect::<Vec<_>>()
         );
     }
     Ok((train, val, prov))
@@ -256,7 +363,7 @@ fn make_batch(
 ) -> Result<Batch> {
     let mut clouds = Vec::with_capacity(items.len());
     let mut lang = Vec::with_capacity(items.len() * cfg.net.language_dim);
-    let mut racks = Vec::with_capacity(items.len());
+    let mut views = Vec::with_capacity(items.len());
     let (mut feats, mut ts, mut targets) = (Vec::new(), Vec::new(), Vec::new());
     let t_max = scheduler.schedule().len();
     for it in items {
@@ -278,17 +385,24 @@ fn make_batch(
             .map(|p| inv.transform_point(Vec3::from(*p)))
             .collect();
         clouds.push(resample(&local, cfg.net.mug_points, 1, rng)?);
-        let label = if rng.random_bool(opts.arbitrary_fraction) {
-            ARBITRARY
-        } else {
-            it.label.as_str()
-        };
-        lang.extend_from_slice(
-            table
-                .get(label)
-                .with_context(|| format!("label `{label}` not in the table"))?,
-        );
-        racks.push(it.rack as i64);
+        match &it.descriptor {
+            // A rack-general model is always told a hook ("any hook" spreads
+            // the candidates over the hooks at inference).
+            Some(d) => lang.extend_from_slice(d),
+            None => {
+                let label = if rng.random_bool(opts.arbitrary_fraction) {
+                    ARBITRARY
+                } else {
+                    it.label.as_str()
+                };
+                lang.extend_from_slice(
+                    table
+                        .get(label)
+                        .with_context(|| format!("label `{label}` not in the table"))?,
+                );
+            }
+        }
+        views.push(it.view as i64);
         let goal = pose(it.goal.rotation, cfg.normalise(it.goal.translation));
         for _ in 0..opts.draws {
             match cfg.kind {
@@ -313,7 +427,7 @@ fn make_batch(
     let m = b * opts.draws;
     Ok(Batch {
         mug: cloud_tensor(&clouds, device),
-        rack_index: Tensor::<1, Int>::from_ints(racks.as_slice(), device),
+        rack_index: Tensor::<1, Int>::from_ints(views.as_slice(), device),
         language: Tensor::<1>::from_floats(lang.as_slice(), device).reshape([b, cfg.net.language_dim]),
         pose: Tensor::<1>::from_floats(feats.as_slice(), device).reshape([m, 9]),
         t: Tensor::<1>::from_floats(ts.as_slice(), device),
@@ -322,11 +436,17 @@ fn make_batch(
 }
 
 /// Forward a batch: context tokens once per cloud, repeated for every draw.
+/// The rack tokens of every view are encoded once per batch when there are
+/// fewer views than items (the paper's five racks), else only the batch's.
 fn forward(model: &Denoiser, rack_clouds: &Tensor<3>, batch: &Batch, draws: usize, d: usize) -> Tensor<2> {
     let b = batch.rack_index.dims()[0];
-    let racks = model
-        .rack_token(rack_clouds.clone())
-        .select(0, batch.rack_index.clone());
+    let racks = if rack_clouds.dims()[0] <= b {
+        model
+            .rack_token(rack_clouds.clone())
+            .select(0, batch.rack_index.clone())
+    } else {
+        model.rack_token(rack_clouds.clone().select(0, batch.rack_index.clone()))
+    };
     let (m, l) = model.mug_and_language_tokens(batch.mug.clone(), batch.language.clone());
     let ctx = Tensor::stack::<3>(vec![m, racks, l], 1)
         .unsqueeze_dim::<4>(1)
@@ -371,11 +491,25 @@ pub fn train(opts: &TrainOptions) -> Result<Trained> {
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
     let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
     let table = EmbeddingTable::load(&opts.language)?;
-    let (train_items, val_items, provenance) = load_items(&lib, &opts.data)?;
+    // Each file read once: which racks it was made on decides the model's
+    // conditioning, and its samples are the items.
+    let datasets: Vec<(PathBuf, Dataset)> = opts
+        .data
+        .iter()
+        .map(|p| Dataset::read(p).map(|d| (p.clone(), d)))
+        .collect::<Result<_, _>>()?;
+    let racks = Racks::of(&lib, &datasets)?;
+    let (train_items, val_items, provenance) = load_items(&lib, &racks, &datasets)?;
+    drop(datasets);
     let (mean, std) = stats(&train_items);
+    let mut net = opts.net.clone();
+    if racks.conditioning == Conditioning::Hook {
+        net.language_dim = DESCRIPTOR_LEN;
+    }
     let cfg = TrainedConfig {
         kind: opts.kind,
-        net: opts.net.clone(),
+        conditioning: racks.conditioning,
+        net,
         scheduler: SchedulerConfig::default_for(opts.train_steps),
         translation_mean: mean,
         translation_std: std,
@@ -407,13 +541,28 @@ pub fn train(opts: &TrainOptions) -> Result<Trained> {
         logs = read_csv(&opts.out.join("loss.csv"));
         logs.retain(|l| l.epoch <= start_epoch);
     }
+    // A resumed run on other datasets continues the weights, not the record:
+    // what the finished run before it was trained on is carried into the
+    // notes (and its mugs and racks into the digests the held-out checks
+    // read), and its best epoch, judged on another validation set, is not
+    // compared with this run's.
+    let prior: Option<serde_json::Value> = if start_epoch > 0 {
+        TrainedConfig::load(&opts.out).ok().map(|c| c.notes)
+    } else {
+        None
+    };
+    let data_names: Vec<String> = opts.data.iter().map(|p| p.display().to_string()).collect();
+    let other_data = prior
+        .as_ref()
+        .is_some_and(|n| n["data"] != serde_json::json!(data_names));
     // The best epoch so far, trusted only if its weights are on disk (a run
     // resumed from a checkpoint written before this folder existed starts over).
     let mut best: Option<EpochLog> = TrainedConfig::load(&best_dir)
         .ok()
         .and_then(|c| c.notes["epoch"].as_u64())
-        .and_then(|e| logs.iter().find(|l| l.epoch == e as usize).copied());
-    let rack_clouds: Vec<Vec<Vec3>> = lib.racks.iter().map(|r| Sampler::rack_cloud(&cfg, r)).collect();
+        .and_then(|e| logs.iter().find(|l| l.epoch == e as usize).copied())
+        .filter(|_| !other_data);
+    let rack_clouds = racks.clouds(&cfg);
     let rack_t = cloud_tensor(&rack_clouds, &ad);
     let rack_v = cloud_tensor(&rack_clouds, &device);
     let mut optim = AdamWConfig::new().with_weight_decay(1e-4).init();
@@ -508,6 +657,25 @@ pub fn train(opts: &TrainOptions) -> Result<Trained> {
     };
     let mut final_cfg = cfg.clone();
     let last = logs.last().copied();
+    let mut mug_digests = provenance.mugs.clone();
+    let mut rack_digests = provenance.racks.clone();
+    let mut earlier = Vec::new();
+    if let Some(n) = prior.as_ref().filter(|_| other_data) {
+        for (into, key) in [
+            (&mut mug_digests, "train_mug_digests"),
+            (&mut rack_digests, "train_rack_digests"),
+        ] {
+            for (id, d) in n[key].as_object().into_iter().flatten() {
+                into.entry(id.clone())
+                    .or_insert_with(|| d.as_str().unwrap_or_default().to_string());
+            }
+        }
+        earlier.extend(n["earlier_runs"].as_array().cloned().unwrap_or_default());
+        earlier.push(serde_json::json!({
+            "data": n["data"], "datasets": n["datasets"], "epochs": n["epochs"],
+            "final_val_loss": n["final_val_loss"],
+        }));
+    }
     final_cfg.notes = serde_json::json!({
         "data": opts.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "epochs": opts.epochs,
@@ -520,12 +688,21 @@ pub fn train(opts: &TrainOptions) -> Result<Trained> {
         "kept_val_loss": kept.val,
         "seed": opts.seed,
         "datasets": provenance.datasets,
-        "train_mug_count": provenance.mugs.len(),
-        "train_mug_digests": provenance.mugs,
+        "train_mug_count": mug_digests.len(),
+        "train_mug_digests": mug_digests,
+        "conditioning": cfg.conditioning,
+        "train_rack_count": rack_digests.len(),
+        "train_rack_digests": rack_digests,
+        // The runs this one resumed from, on other datasets (oldest first).
+        "earlier_runs": earlier,
         "lr": opts.lr,
         "batch": opts.batch,
         "draws": opts.draws,
-        "arbitrary_fraction": opts.arbitrary_fraction,
+        // A rack-general model is always told a hook: nothing is relabelled.
+        "arbitrary_fraction": match cfg.conditioning {
+            Conditioning::Sentence => opts.arbitrary_fraction,
+            Conditioning::Hook => 0.0,
+        },
     });
     let (_, kept_model) = model::load(&best_dir, &device)?;
     model::save(&opts.out, &final_cfg, kept_model)?;

@@ -35,6 +35,12 @@ fn tiny_assets(dir: &Path) {
             "1",
             "--out-of-family-mugs",
             "1",
+            "--train-racks",
+            "1",
+            "--unseen-racks",
+            "1",
+            "--out-of-family-racks",
+            "1",
         ],
     );
 }
@@ -82,10 +88,15 @@ fn assets_regenerate_byte_identical_to_the_committed_ones() {
         .filter(|p| !p.starts_with("weights"))
         .collect();
     assert_eq!(names, generated, "file lists differ");
-    use lhgd_engine::scene::library::{DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS};
+    use lhgd_engine::scene::library::{
+        DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_OUT_OF_FAMILY_RACKS, DEFAULT_TRAIN_MUGS, DEFAULT_TRAIN_RACKS,
+        DEFAULT_UNSEEN_MUGS, DEFAULT_UNSEEN_RACKS,
+    };
     assert_eq!(
         names.len(),
-        (DEFAULT_TRAIN_MUGS + DEFAULT_UNSEEN_MUGS + DEFAULT_OUT_OF_FAMILY_MUGS) * 2 + 5 * 2 + 1
+        (DEFAULT_TRAIN_MUGS + DEFAULT_UNSEEN_MUGS + DEFAULT_OUT_OF_FAMILY_MUGS) * 2
+            + (5 + DEFAULT_TRAIN_RACKS + DEFAULT_UNSEEN_RACKS + DEFAULT_OUT_OF_FAMILY_RACKS) * 2
+            + 1
     );
     for n in &names {
         let a = std::fs::read(out.join(n)).unwrap();
@@ -113,6 +124,12 @@ fn a_different_seed_gives_different_mugs_but_the_same_racks() {
             "1",
             "--out-of-family-mugs",
             "1",
+            "--train-racks",
+            "1",
+            "--unseen-racks",
+            "0",
+            "--out-of-family-racks",
+            "0",
             "--out",
         ])
         .arg(&out)
@@ -560,4 +577,56 @@ fn a_users_mug_mesh_is_imported_registered_and_planned_for() {
     );
     let bad = run(&["mug", "import", "my cup.obj", "--id", "a/b"]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains("letters, digits"));
+}
+
+/// `lhgd rack example` then `lhgd rack import`, as the README's worked example
+/// runs them: the rack is imported, registered in a copy of the assets'
+/// index, and its instructions listed; a missing hooks file is named.
+#[test]
+fn a_users_rack_is_imported_registered_and_its_instructions_listed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    tiny_assets(dir);
+    lhgd_ok(dir, &["rack", "example", "--out", "mine"]);
+    let out = lhgd_ok(dir, &["rack", "import", "mine/my_rack.obj", "--up", "y"]);
+    for needle in [
+        "units: mm",
+        "instructions this rack understands",
+        "\"place the mug on the blue rack\" → hook_2",
+        "\"place the mug on the left rack\" → hook_0",
+        "registered `my_rack`",
+    ] {
+        assert!(out.contains(needle), "`{needle}` missing:\n{out}");
+    }
+    let lib = lhgd_engine::scene::AssetLibrary::load(&dir.join("assets")).unwrap();
+    let rack = lib.load_family_rack("my_rack").unwrap();
+    assert_eq!(rack.meta.split, lhgd_engine::scene::rack_family::RackSplit::User);
+    assert_eq!(rack.hooks.len(), 3);
+    // Again without --force: refused; with it: replaced.
+    let again = lhgd()
+        .args(["rack", "import", "mine/my_rack.obj", "--up", "y"])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    lhgd_ok(
+        dir,
+        &["rack", "import", "mine/my_rack.obj", "--up", "y", "--force"],
+    );
+    let missing = lhgd()
+        .args([
+            "rack",
+            "import",
+            "mine/my_rack.obj",
+            "--hooks",
+            "nope.json",
+            "--id",
+            "other",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nope.json"));
 }

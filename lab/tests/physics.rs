@@ -33,6 +33,8 @@ fn small_library() -> AssetLibrary {
             lib.rack("rack_tilt").unwrap().clone(),
             lib.rack("rack_section").unwrap().clone(),
         ],
+        family: Vec::new(),
+        generated_family: Vec::new(),
     }
 }
 

@@ -7,6 +7,7 @@ use std::path::Path;
 use lhgd_engine::geometry::{Pose, Vec3, compose, pose, so3_exp};
 use lhgd_engine::scene::import::{ImportOptions, import_mug};
 use lhgd_engine::scene::mug::MugSplit;
+use lhgd_engine::scene::rack_family::RackSplit;
 use lhgd_engine::scene::success::{OVERLAP_TOL, verdict};
 use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, SceneError, hang_pose};
 use lhgd_tests::committed_assets;
@@ -121,6 +122,71 @@ fn loaded_assets_equal_freshly_generated_ones() {
     for (a, b) in lib.racks.iter().zip(&fresh.racks) {
         assert_eq!(a.meta, b.meta, "{}", a.meta.id);
     }
+    // The rack family, split by split, from the same seed.
+    let count = |s: RackSplit| lib.family.iter().filter(|e| e.split == s).count();
+    let fresh = fresh
+        .with_family(
+            count(RackSplit::Train),
+            count(RackSplit::Unseen),
+            count(RackSplit::OutOfFamily),
+        )
+        .unwrap();
+    let all = [RackSplit::Train, RackSplit::Unseen, RackSplit::OutOfFamily];
+    let (loaded, made) = (lib.load_family(&all).unwrap(), fresh.load_family(&all).unwrap());
+    assert_eq!(loaded.len(), made.len());
+    for (a, b) in loaded.iter().zip(&made) {
+        assert_eq!(a.meta, b.meta, "{}", a.meta.id);
+        assert_eq!(a.voxels, b.voxels, "{}", a.meta.id);
+    }
+}
+
+#[test]
+fn committed_rack_family_has_held_out_racks_and_every_kind_of_hook() {
+    use lhgd_engine::scene::rack::Mount;
+    let lib = library();
+    let count = |s: RackSplit| lib.family.iter().filter(|e| e.split == s).count();
+    assert!(count(RackSplit::Train) >= 100, "{}", count(RackSplit::Train));
+    assert!(count(RackSplit::Unseen) >= 10, "{}", count(RackSplit::Unseen));
+    assert!(
+        count(RackSplit::OutOfFamily) >= 3,
+        "{}",
+        count(RackSplit::OutOfFamily)
+    );
+    // The paper's racks are not part of the family, and no id is in two splits.
+    for r in &lib.racks {
+        assert_eq!(r.meta.split, RackSplit::Paper);
+        assert!(lib.family.iter().all(|e| e.id != r.meta.id));
+    }
+    let ids: std::collections::HashSet<_> = lib.family.iter().map(|e| &e.id).collect();
+    assert_eq!(ids.len(), lib.family.len());
+    let train = lib.load_family(&[RackSplit::Train]).unwrap();
+    let hooks: Vec<_> = train
+        .iter()
+        .filter_map(|r| r.meta.params.as_ref())
+        .flat_map(|p| &p.hooks)
+        .collect();
+    for m in [Mount::Plate, Mount::Disc, Mount::Wall] {
+        assert!(
+            train
+                .iter()
+                .any(|r| r.meta.params.as_ref().is_some_and(|p| p.mount == m)),
+            "{m:?}"
+        );
+    }
+    for n in 1..=4 {
+        assert!(train.iter().any(|r| r.hooks.len() == n), "{n} hooks");
+    }
+    assert!(hooks.iter().any(|h| h.tip_deg > 0.0), "J tips");
+    assert!(hooks.iter().any(|h| h.bend_deg > 0.0), "curved");
+    assert!(hooks.iter().any(|h| h.tilt_deg > 25.0), "tilted");
+    assert!(
+        hooks
+            .iter()
+            .any(|h| matches!(h.section, lhgd_engine::scene::rack::Section::Rect { .. }))
+    );
+    let lengths: Vec<f32> = hooks.iter().map(|h| h.length).collect();
+    assert!(lengths.iter().cloned().fold(1.0, f32::min) < 0.09);
+    assert!(lengths.iter().cloned().fold(0.0, f32::max) > 0.19);
 }
 
 #[test]

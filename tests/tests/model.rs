@@ -32,9 +32,10 @@ fn shipped_diffusion_model_threads_the_named_hook() {
     let mut reqs = Vec::new();
     let mut which = Vec::new();
     for rack in &lib.racks {
-        let labels: Vec<&str> = rack.hooks.iter().map(|h| h.label.as_str()).collect();
-        for (h, label) in labels.iter().enumerate() {
-            let g = ground(&format!("place the mug on the {label} rack"), &labels).unwrap();
+        let facts = lhgd_engine::language::RackFacts::of(rack);
+        for (h, hook) in rack.hooks.iter().enumerate() {
+            let g = ground(&format!("place the mug on the {} rack", hook.label), &facts).unwrap();
+            assert_eq!(g.hook, Some(h));
             let emb = table.get(&g.label).unwrap();
             reqs.push(
                 s.prepare(&cloud, &rack.meta.id, emb, 32, 100 + reqs.len() as u64)

@@ -15,6 +15,7 @@ fn pipeline() -> Pipeline {
         assets: committed_assets(),
         weights: committed_assets().join("weights/lhgd"),
         racks: vec![],
+        rack_files: vec![],
         known_mugs: vec!["*".into()],
         steps: Some(25),
         gdc: GdcParams::default(),

@@ -296,7 +296,9 @@ fn a_remote_request_past_its_timeout_ends_in_time_and_the_gateway_serves_on() {
         Err(ClientError::Rejected { status, .. }) => assert_eq!(status, Status::DeadlineExceeded),
         other => panic!("expected a timeout, got {other:?}"),
     }
-    assert!(t.elapsed() < Duration::from_secs(5), "took {:?}", t.elapsed());
+    // A bound only a hang exceeds: a loaded 2-core machine (an evaluation
+    // beside the test run) once took 5.3 s to start the session and answer.
+    assert!(t.elapsed() < Duration::from_secs(20), "took {:?}", t.elapsed());
     // The late answer is dropped, not delivered to the next request.
     let a = site.remote().unwrap().plan(&mug_query(7, 512, 4)).unwrap();
     assert_eq!(a.candidates.len(), 4);

@@ -5,8 +5,10 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use lhgd_engine::scene::AssetLibrary;
 use lhgd_engine::scene::library::{
-    DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_SEED, DEFAULT_TRAIN_MUGS, DEFAULT_UNSEEN_MUGS,
+    DEFAULT_OUT_OF_FAMILY_MUGS, DEFAULT_OUT_OF_FAMILY_RACKS, DEFAULT_SEED, DEFAULT_TRAIN_MUGS,
+    DEFAULT_TRAIN_RACKS, DEFAULT_UNSEEN_MUGS, DEFAULT_UNSEEN_RACKS,
 };
+use lhgd_engine::scene::rack_family::RackSplit;
 
 use crate::table;
 
@@ -27,6 +29,15 @@ pub struct Args {
     /// Out-of-family mugs from regions outside the family (held out, reported apart).
     #[arg(long, default_value_t = DEFAULT_OUT_OF_FAMILY_MUGS)]
     pub out_of_family_mugs: usize,
+    /// Training racks of the broad rack family (what a rack-general model trains on).
+    #[arg(long, default_value_t = DEFAULT_TRAIN_RACKS)]
+    pub train_racks: usize,
+    /// Unseen racks of the same family (held out: never trained on).
+    #[arg(long, default_value_t = DEFAULT_UNSEEN_RACKS)]
+    pub unseen_racks: usize,
+    /// Out-of-family racks (held out, reported apart).
+    #[arg(long, default_value_t = DEFAULT_OUT_OF_FAMILY_RACKS)]
+    pub out_of_family_racks: usize,
 }
 
 /// Generate the training, unseen and out-of-family mugs and the five racks
@@ -34,14 +45,16 @@ pub struct Args {
 pub fn run(a: &Args) -> Result<String> {
     let (out, seed) = (&a.out, a.seed);
     let lib = AssetLibrary::generate(seed, a.train_mugs, a.unseen_mugs, a.out_of_family_mugs)
+        .and_then(|lib| lib.with_family(a.train_racks, a.unseen_racks, a.out_of_family_racks))
         .context("generating assets")?;
     let files = lib
         .write(out)
         .with_context(|| format!("writing assets to {}", out.display()))?;
     Ok(format!(
-        "{}\n{}\nwrote {} files to {} (seed {seed})\n",
+        "{}\n{}\n{}\nwrote {} files to {} (seed {seed})\n",
         mug_table(&lib),
-        rack_table(&lib),
+        rack_table(&lib.racks),
+        family_table(&lib),
         files.len(),
         out.display()
     ))
@@ -98,8 +111,79 @@ pub fn mug_table(lib: &AssetLibrary) -> String {
     table::format(&rows)
 }
 
+/// One row per family rack: split, mount, hook count, ranges of its hooks.
+pub fn family_table(lib: &AssetLibrary) -> String {
+    use lhgd_engine::scene::rack::Mount;
+    let mut rows = vec![
+        [
+            "split",
+            "racks",
+            "plate",
+            "disc",
+            "wall",
+            "hooks",
+            "length mm",
+            "height mm",
+            "tilt°",
+            "J tips",
+            "curved",
+            "rect",
+        ]
+        .map(String::from)
+        .to_vec(),
+    ];
+    for split in [RackSplit::Train, RackSplit::Unseen, RackSplit::OutOfFamily] {
+        let racks: Vec<_> = lib
+            .generated_family
+            .iter()
+            .filter(|r| r.meta.split == split)
+            .collect();
+        let hooks: Vec<_> = racks
+            .iter()
+            .filter_map(|r| r.meta.params.as_ref())
+            .flat_map(|p| &p.hooks)
+            .collect();
+        if hooks.is_empty() {
+            continue;
+        }
+        let span = |f: &dyn Fn(&lhgd_engine::scene::rack::HookParams) -> f32, scale: f32| {
+            let (lo, hi) = hooks
+                .iter()
+                .map(|h| f(h))
+                .fold((f32::MAX, f32::MIN), |(a, b), v| (a.min(v), b.max(v)));
+            format!("{:.0}-{:.0}", lo * scale, hi * scale)
+        };
+        let mounts = |m: Mount| {
+            racks
+                .iter()
+                .filter(|r| r.meta.params.as_ref().is_some_and(|p| p.mount == m))
+                .count()
+                .to_string()
+        };
+        rows.push(vec![
+            split.name().into(),
+            racks.len().to_string(),
+            mounts(Mount::Plate),
+            mounts(Mount::Disc),
+            mounts(Mount::Wall),
+            hooks.len().to_string(),
+            span(&|h| h.length, 1e3),
+            span(&|h| h.height, 1e3),
+            span(&|h| h.tilt_deg, 1.0),
+            hooks.iter().filter(|h| h.tip_deg > 0.0).count().to_string(),
+            hooks.iter().filter(|h| h.bend_deg > 0.0).count().to_string(),
+            hooks
+                .iter()
+                .filter(|h| matches!(h.section, lhgd_engine::scene::rack::Section::Rect { .. }))
+                .count()
+                .to_string(),
+        ]);
+    }
+    table::format(&rows)
+}
+
 /// One row per hook of every rack.
-pub fn rack_table(lib: &AssetLibrary) -> String {
+pub fn rack_table(racks: &[lhgd_engine::scene::Rack]) -> String {
     let mut rows = vec![
         [
             "rack",
@@ -115,8 +199,8 @@ pub fn rack_table(lib: &AssetLibrary) -> String {
         .map(String::from)
         .to_vec(),
     ];
-    for r in &lib.racks {
-        for h in &r.meta.params.hooks {
+    for r in racks {
+        for h in r.meta.params.iter().flat_map(|p| &p.hooks) {
             rows.push(vec![
                 r.meta.id.clone(),
                 h.label.clone(),
@@ -124,14 +208,7 @@ pub fn rack_table(lib: &AssetLibrary) -> String {
                 format!("{:.0}", h.length * 1e3),
                 format!("{:.0}", h.tilt_deg),
                 format!("{:.0}", h.bend_deg),
-                match h.section {
-                    lhgd_engine::scene::rack::Section::Round { radius } => {
-                        format!("round r={:.1}mm", radius * 1e3)
-                    }
-                    lhgd_engine::scene::rack::Section::Rect { width, thickness } => {
-                        format!("rect {:.0}x{:.0}mm", width * 1e3, thickness * 1e3)
-                    }
-                },
+                h.section.to_string(),
                 r.mesh.triangles.len().to_string(),
                 r.solid.parts.len().to_string(),
             ]);

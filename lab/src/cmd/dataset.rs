@@ -10,8 +10,8 @@ use lhgd_engine::scene::AssetLibrary;
 use super::{fraction, out_file};
 use crate::dataset::demos::{DemoParams, Variant};
 use crate::dataset::file::{DATASET_FILE, Dataset};
-use crate::dataset::generate;
 use crate::dataset::samples::CloudOptions;
+use crate::dataset::{RackSet, dataset_racks, generate_on};
 use crate::table;
 
 /// `lhgd dataset` flags.
@@ -51,6 +51,13 @@ pub struct Args {
     /// Fraction of flying-pixel outliers in a single view.
     #[arg(long, default_value_t = 0.0, value_parser = fraction)]
     pub outliers: f32,
+    /// The paper's five racks (every training mug on every hook) or the
+    /// training racks of the broad rack family (for a rack-general model).
+    #[arg(long, value_enum, default_value = "paper")]
+    pub racks: RackSet,
+    /// With `--racks family`: training mugs drawn per hook.
+    #[arg(long, default_value_t = 8)]
+    pub mugs_per_hook: usize,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -151,8 +158,18 @@ pub fn run(opts: &Args) -> Result<String> {
         ProgressBar::new(0)
     };
     let start = Instant::now();
-    let d = generate(
+    let racks = dataset_racks(&lib, opts.racks).context("loading the dataset's racks")?;
+    if racks.is_empty() {
+        anyhow::bail!(
+            "{}: no training racks of the rack family; make them with `lhgd assets --train-racks N`",
+            opts.assets.display()
+        );
+    }
+    let d = generate_on(
         &lib,
+        &racks,
+        opts.racks,
+        opts.mugs_per_hook,
         &opts.params(),
         opts.samples_per_demo,
         &opts.cloud(),
@@ -161,6 +178,7 @@ pub fn run(opts: &Args) -> Result<String> {
     let secs = start.elapsed().as_secs_f64();
     d.write(&file)?;
     let summary = serde_json::json!({
+        "racks": d.racks,
         "variant": d.variant,
         "seed": d.seed,
         "demos_per_pair": d.demos_per_pair,

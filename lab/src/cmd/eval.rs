@@ -23,11 +23,12 @@ use burn::prelude::Device;
 use indicatif::{ParallelProgressIterator, ProgressBar, ProgressStyle};
 use lhgd_engine::gdc::GdcParams;
 use lhgd_engine::geometry::{Pose, Vec3, compose, geodesic_deg, inverse, pose, pose_from_array, so3_exp};
-use lhgd_engine::language::{ARBITRARY, sentence};
+use lhgd_engine::language::{ARBITRARY, RackFacts, ground, sentence};
 use lhgd_engine::model::CONFIG_FILE;
 use lhgd_engine::pipeline::{Candidate, GoalQuery, Instruction, Pipeline, PipelineConfig};
 use lhgd_engine::scene::import::{ImportOptions, import_mug};
 use lhgd_engine::scene::mug::MugSplit;
+use lhgd_engine::scene::rack_family::RackSplit;
 use lhgd_engine::scene::success::{OVERLAP_TOL, hook_through_handle};
 use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, Rack};
 use rand::{RngExt, SeedableRng};
@@ -75,7 +76,7 @@ pub struct Args {
     /// One rack, one seen and one unseen mug, 1 trial each: minutes, same code.
     #[arg(long)]
     pub quick: bool,
-    /// Comma-separated subset: settings,table1,table2,table3,fig9,steps.
+    /// Comma-separated subset: settings,table1,table2,table3,fig9,racks,steps.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Output folder: EVAL.md, eval.json, fig9.png.
@@ -506,9 +507,9 @@ fn side_of(goal: &Pose, rack: &Rack, rack_pose: &Pose, h: usize) -> HangSide {
 fn run_trial(p: &Pipeline, judges: &Judges, demos: &Demos, t: &Trial, k: usize) -> Outcome {
     let combo = (t.mug.clone(), t.rack.clone(), t.said.clone());
     let assets = &p.assets;
-    let (Ok(mug), Ok(rack), Some(mug_solid), Some(rack_solid)) = (
+    let (Ok(mug), Some(rack), Some(mug_solid), Some(rack_solid)) = (
         assets.mug(&t.mug),
-        assets.rack(&t.rack),
+        p.served_rack(&t.rack),
         judges.mugs.get(&t.mug),
         judges.racks.get(&t.rack),
     ) else {
@@ -878,6 +879,85 @@ struct Bench<'a> {
     judges: Judges,
     /// The held-out mugs brought back from awkward files (the imported-mesh row).
     imports: Vec<ImportRecord>,
+    /// The rack-general model and the racks it is tested on (issue #18).
+    rack_general: Option<RackBench>,
+}
+
+/// What the racks experiment needs beyond the paper's: the rack-general
+/// model, the held-out racks of the family, and their demos and judges.
+struct RackBench {
+    model: Pipeline,
+    unseen: Vec<Rack>,
+    ood: Vec<Rack>,
+    demos: Demos,
+    judges: Judges,
+}
+
+/// Every instruction that picks one hook of `r` by what it looks like (the
+/// phrasings grounding lists as valid), then "any hook".
+fn attribute_cases(r: &Rack) -> Vec<Case> {
+    let facts = RackFacts::of(r);
+    facts
+        .valid()
+        .into_iter()
+        .filter_map(|s| {
+            let g = ground(&s, &facts).ok()?;
+            Some((Instruction::Text(s.clone()), s, g.hook))
+        })
+        .collect()
+}
+
+/// The attribute word of a case's sentence ("place the mug on the X rack").
+fn attribute_of(said: &str) -> &str {
+    said.strip_prefix("place the mug on the ")
+        .and_then(|s| s.strip_suffix(" rack"))
+        .unwrap_or(said)
+}
+
+/// Whether physics could hang the trial's mug on the hook it names (on any
+/// hook for "any hook"): a combination no demo exists for is not asked.
+fn feasible(demos: &Demos, t: &Trial, hooks: usize) -> bool {
+    let has = |h: usize| {
+        demos
+            .poses
+            .get(&(t.mug.clone(), t.rack.clone(), h))
+            .is_some_and(|v| !v.is_empty())
+    };
+    match t.hook {
+        Some(h) => has(h),
+        None => (0..hooks).any(has),
+    }
+}
+
+/// Refuses a rack-general model trained on a rack this evaluation holds out
+/// (or on one of the paper's test racks); else says what it was trained on.
+fn rack_provenance(weights: &Path, held_out: &[&Rack]) -> Result<String> {
+    let path = weights.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let cfg: Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let Some(trained) = cfg["notes"]["train_rack_digests"].as_object() else {
+        bail!(
+            "{}: no train_rack_digests in the notes; retrain with `lhgd train`",
+            path.display()
+        );
+    };
+    let digests: HashSet<&str> = trained.values().filter_map(|v| v.as_str()).collect();
+    for r in held_out {
+        if trained.contains_key(&r.meta.id) || digests.contains(crate::train::rack_digest(r).as_str()) {
+            bail!(
+                "{}: the model was trained on rack `{}`, which this evaluation holds out; retrain it \
+                 on `lhgd dataset --racks family` (training racks only)",
+                path.display(),
+                r.meta.id
+            );
+        }
+    }
+    Ok(format!(
+        "`{}`: rack-general (hook-conditioned), trained on {} training racks of the family, none of the {} racks it is tested on here",
+        weights.display(),
+        trained.len(),
+        held_out.len()
+    ))
 }
 
 /// The sentence naming `label`, as a case of an experiment.
@@ -911,12 +991,25 @@ impl Bench<'_> {
         base: u64,
         setting: Setting,
     ) -> Vec<Trial> {
+        self.trials_n(mugs, racks, sentences, base, setting, self.o.trials())
+    }
+
+    /// [`Bench::trials_for`] with `n` trials per combination.
+    fn trials_n(
+        &self,
+        mugs: &[&Mug],
+        racks: &[&Rack],
+        sentences: &Sentences<'_>,
+        base: u64,
+        setting: Setting,
+        n: usize,
+    ) -> Vec<Trial> {
         let o = self.o;
         let mut v = Vec::new();
         for (mi, m) in mugs.iter().enumerate() {
             for (ri, r) in racks.iter().enumerate() {
                 for (si, (instruction, said, hook)) in sentences(r).into_iter().enumerate() {
-                    for i in 0..o.trials() {
+                    for i in 0..n {
                         v.push(Trial {
                             mug: m.meta.id.clone(),
                             rack: r.meta.id.clone(),
@@ -1379,6 +1472,200 @@ impl Bench<'_> {
     /// The fast mode (issue #15): the primary row's trials (same seeds,
     /// scenes and clouds) with fewer, respaced reverse-diffusion steps,
     /// paired against the trained T.
+    /// Issue #18: racks never trained on, hooks named by what they look like.
+    fn racks(&self) -> Result<Section> {
+        let Some(rb) = &self.rack_general else {
+            return Ok(Section {
+                markdown: "## Your own rack — racks never trained on (issue #18)\n\nNot run: no rack-general model (`lhgd_racks/`) in the models folder.\n\n".into(),
+                json: Vec::new(),
+            });
+        };
+        // A fifth of the paper tables' trials per combination: the family's
+        // racks have up to four hooks and a dozen phrasings each.
+        let n = self.o.trials().div_ceil(5);
+        let unseen: Vec<&Rack> = rb.unseen.iter().collect();
+        let ood: Vec<&Rack> = rb.ood.iter().collect();
+        let feasible_of = |trials: Vec<Trial>, racks: &[&Rack]| -> (Vec<Trial>, usize) {
+            let before = trials.len();
+            let kept: Vec<Trial> = trials
+                .into_iter()
+                .filter(|t| {
+                    let hooks = racks
+                        .iter()
+                        .find(|r| r.meta.id == t.rack)
+                        .map_or(0, |r| r.hooks.len());
+                    feasible(&rb.demos, t, hooks)
+                })
+                .collect();
+            let skipped = before - kept.len();
+            (kept, skipped)
+        };
+        let mut rows = Vec::new();
+        let mut js = Vec::new();
+        let mut per_attribute: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
+        // Per held-out rack: (trials, successes, drop-test hangs).
+        let mut per_rack: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
+        let mut run = |name: &str, p: &Pipeline, racks: &[&Rack], base: u64, tally: bool| {
+            let (trials, skipped) = feasible_of(
+                self.trials_n(&self.unseen, racks, &attribute_cases, base, USER, n),
+                racks,
+            );
+            let outcomes = run_trials(p, &rb.judges, &rb.demos, &trials, self.o.k, name);
+            if tally {
+                for (t, x) in trials.iter().zip(&outcomes) {
+                    if t.hook.is_none() {
+                        continue;
+                    }
+                    let e = per_attribute
+                        .entry(attribute_of(&t.said).to_string())
+                        .or_default();
+                    e.0 += 1;
+                    e.1 += x.right_hook as usize;
+                    e.2 += x.total as usize;
+                }
+                for (t, x) in trials.iter().zip(&outcomes) {
+                    let e = per_rack.entry(t.rack.clone()).or_default();
+                    e.0 += 1;
+                    e.1 += x.total as usize;
+                    e.2 += x.drop as usize;
+                }
+            }
+            let r = summarise(name, &outcomes);
+            rows.push(vec![
+                name.to_string(),
+                r.n.to_string(),
+                skipped.to_string(),
+                pct_ci(&r),
+                pct(r.drop),
+                pct(r.right_hook),
+                pct(r.sr_nt),
+                pct(r.rejected),
+            ]);
+            let mut j = row_json(&r);
+            j["skipped_infeasible"] = json!(skipped);
+            js.push(j);
+        };
+        run(
+            "unseen racks of the family, rack-general model",
+            &rb.model,
+            &unseen,
+            80,
+            true,
+        );
+        run(
+            "out-of-family racks, rack-general model",
+            &rb.model,
+            &ood,
+            81,
+            true,
+        );
+        run(
+            "the paper's five racks, rack-general model",
+            &rb.model,
+            &self.racks,
+            82,
+            false,
+        );
+        run(
+            "the paper's five racks, rack-specific model (`lhgd`)",
+            &self.lhgd,
+            &self.racks,
+            82,
+            false,
+        );
+        let mut body = String::from(
+            "## Your own rack — racks never trained on, hooks named by what they look like (issue #18)\n\n",
+        );
+        body += &format!(
+            "The rack-general model (`lhgd_racks/`, conditioned on the grounded hook and working in its frame) on held-out racks: {} unseen instances of the rack family and {} out-of-family racks, never trained on, and the paper's five racks, which it never trained on either. Every instruction is a phrasing grounding lists as valid for that rack (\"the top hook\", \"the leftmost hook\", \"the second hook\", \"the tilted hook\" …, and \"any hook\"), so each hook is named by what it looks like; unseen mugs, the user's setting (unknown mug, one camera view + 1 mm noise, pose given), {n} trial(s) per (mug, rack, instruction), ΔT ∘ T_true judged by the mesh judge and the drop test. A combination physics cannot hang (a 55 mm mug on an 8 cm hook: no demo kept) is not asked (*skipped*). The last row is the paper's rack-specific model on the same trials of its own racks. *Right hook* = the top answer's handle is nearest the hook the instruction names.\n\n",
+            unseen.len(),
+            ood.len()
+        );
+        body += &md_table(
+            &[
+                "racks, model",
+                "trials",
+                "skipped",
+                "SR_total [95 %]",
+                "drop",
+                "right hook",
+                "SR_nt",
+                "rejected",
+            ],
+            &rows,
+        );
+        body += "\nPer attribute (held-out racks of both kinds; the word the instruction used → how often the top answer went to the hook it names, and SR_total):\n\n";
+        let attr_rows: Vec<Vec<String>> = per_attribute
+            .iter()
+            .map(|(w, &(n, right, ok))| {
+                vec![
+                    w.clone(),
+                    n.to_string(),
+                    pct(right as f64 / n.max(1) as f64),
+                    pct(ok as f64 / n.max(1) as f64),
+                ]
+            })
+            .collect();
+        body += &md_table(&["attribute", "trials", "right hook", "SR_total"], &attr_rows);
+        body += "\nPer held-out rack (its mount, then per hook: length, tilt, rod radius or bar in mm, `J` a J tip, `c` curved up):\n\n";
+        let rack_rows: Vec<Vec<String>> = rb
+            .unseen
+            .iter()
+            .chain(&rb.ood)
+            .map(|r| {
+                let (n, ok, hangs) = per_rack.get(&r.meta.id).copied().unwrap_or_default();
+                let what = r.meta.params.as_ref().map_or(String::new(), |p| {
+                    let hooks: Vec<String> = p
+                        .hooks
+                        .iter()
+                        .map(|h| {
+                            let rod = match h.section {
+                                lhgd_engine::scene::rack::Section::Round { radius } => {
+                                    format!("r{:.1}", radius * 1e3)
+                                }
+                                lhgd_engine::scene::rack::Section::Rect { width, thickness } => {
+                                    format!("{:.0}x{:.0}", width * 1e3, thickness * 1e3)
+                                }
+                            };
+                            let shape = if h.tip_deg > 0.0 {
+                                " J"
+                            } else if h.bend_deg > 0.0 {
+                                " c"
+                            } else {
+                                ""
+                            };
+                            format!("{:.0} cm {:.0}° {rod}{shape}", h.length * 100.0, h.tilt_deg)
+                        })
+                        .collect();
+                    format!("{:?}: {}", p.mount, hooks.join("; "))
+                });
+                vec![
+                    r.meta.id.clone(),
+                    what,
+                    n.to_string(),
+                    pct(ok as f64 / n.max(1) as f64),
+                    pct(hangs as f64 / n.max(1) as f64),
+                ]
+            })
+            .collect();
+        body += &md_table(&["rack", "hooks", "trials", "SR_total", "drop"], &rack_rows);
+        body += "\n";
+        js.push(json!({
+            "per_rack": per_rack
+                .iter()
+                .map(|(r, &(n, ok, hangs))| (r.clone(), json!({"trials": n, "success": ok, "drop": hangs})))
+                .collect::<serde_json::Map<_, _>>(),
+            "per_attribute": per_attribute
+                .iter()
+                .map(|(w, &(n, right, ok))| (w.clone(), json!({"trials": n, "right_hook": right, "success": ok})))
+                .collect::<serde_json::Map<_, _>>()
+        }));
+        Ok(Section {
+            markdown: body,
+            json: js,
+        })
+    }
+
     fn steps(&self) -> Result<Section> {
         let trained = self.lhgd.sampler.config.scheduler.inference_steps;
         let ts: Vec<usize> = FAST_STEPS
@@ -1608,6 +1895,54 @@ pub fn run(o: &Args) -> Result<String> {
     let ds1 = model("lhgd_ds1")?;
     let regression_ds1 = model("regression_ds1")?;
     let nolang = model("lhgd_nolang")?;
+    let rack_general = if want("racks") && o.models.join("lhgd_racks").join(CONFIG_FILE).exists() {
+        let dir = o.models.join("lhgd_racks");
+        let (unseen_racks, ood_racks) = if o.quick {
+            (
+                library
+                    .load_family(&[RackSplit::Unseen])?
+                    .into_iter()
+                    .take(1)
+                    .collect(),
+                Vec::new(),
+            )
+        } else {
+            (
+                library.load_family(&[RackSplit::Unseen])?,
+                library.load_family(&[RackSplit::OutOfFamily])?,
+            )
+        };
+        let tested: Vec<&Rack> = unseen_racks
+            .iter()
+            .chain(&ood_racks)
+            .chain(racks.iter().copied())
+            .collect();
+        models.push(provenance(&dir, &library, &held_out)?);
+        models.push(rack_provenance(&dir, &tested)?);
+        let cfg = PipelineConfig {
+            gdc: gdc.clone(),
+            racks: tested.iter().map(|r| r.meta.id.clone()).collect(),
+            ..PipelineConfig::defaults(o.assets.clone(), dir.clone())
+        };
+        let model =
+            Pipeline::load(cfg, &Device::flex()).with_context(|| format!("loading {}", dir.display()))?;
+        eprintln!(
+            "physics demos and mesh judges for {} unseen mugs × {} racks …",
+            unseen.len(),
+            tested.len()
+        );
+        let demos = Demos::build(&library, &unseen, &tested, o.seed);
+        let judges = Judges::build(&unseen, &tested);
+        Some(RackBench {
+            model,
+            unseen: unseen_racks,
+            ood: ood_racks,
+            demos,
+            judges,
+        })
+    } else {
+        None
+    };
     eprintln!(
         "physics demos (ground truth of ε_R, ε_t) and mesh judges for {} mugs × {} racks …",
         all.len(),
@@ -1633,10 +1968,11 @@ pub fn run(o: &Args) -> Result<String> {
         demos,
         judges,
         imports,
+        rack_general,
     };
     let mut json_out = serde_json::Map::new();
     let mut body = String::new();
-    for name in ["settings", "table1", "table2", "table3", "fig9", "steps"] {
+    for name in ["settings", "table1", "table2", "table3", "fig9", "racks", "steps"] {
         if !want(name) {
             continue;
         }
@@ -1646,6 +1982,7 @@ pub fn run(o: &Args) -> Result<String> {
             "table2" => bench.table2(),
             "table3" => bench.table3(),
             "fig9" => bench.fig9(),
+            "racks" => bench.racks(),
             _ => bench.steps(),
         }?;
         body += &section.markdown;
@@ -1662,8 +1999,13 @@ pub fn run(o: &Args) -> Result<String> {
 
     let secs = started.elapsed().as_secs_f64();
     let command = format!(
-        "lhgd eval{} --trials {} --k {} --seed {}",
+        "lhgd eval{}{} --trials {} --k {} --seed {}",
         if o.quick { " --quick" } else { "" },
+        if o.only.is_empty() {
+            String::new()
+        } else {
+            format!(" --only {}", o.only.join(","))
+        },
         o.trials(),
         o.k,
         o.seed

@@ -27,8 +27,35 @@ pub mod demo;
 pub mod eval;
 pub mod mug;
 pub mod plan;
+pub mod rack;
 pub mod show_scene;
 pub mod train;
+
+/// Whether `c` may appear in an asset id (it names files and is sent on the wire).
+fn id_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || c == '_' || c == '-'
+}
+
+/// The id an imported asset gets: `--id`, else the file's stem with anything
+/// but letters, digits, `_` and `-` replaced (`fallback` for an empty stem);
+/// a given id with other characters is refused.
+pub fn import_id(given: Option<&str>, path: &Path, fallback: &str) -> Result<String> {
+    let id = match given {
+        Some(id) => id.to_string(),
+        None => {
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let id: String = stem.chars().map(|c| if id_char(c) { c } else { '_' }).collect();
+            if id.is_empty() { fallback.into() } else { id }
+        }
+    };
+    if id.is_empty() || !id.chars().all(id_char) {
+        bail!("--id {id:?}: use letters, digits, `_` and `-` only (it names files and is sent on the wire)");
+    }
+    Ok(id)
+}
 
 /// Run `f` with the panic hook silenced: parry's mesh decomposition can panic
 /// inside `lhgd mug import` (the import catches it and answers an error, after

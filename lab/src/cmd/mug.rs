@@ -2,7 +2,7 @@
 //! or exported) made into a mug asset the daemon and `lhgd plan` serve as a
 //! known mug ([`lhgd_engine::scene::import`] does the geometry).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
@@ -73,25 +73,6 @@ pub struct ImportArgs {
     pub force: bool,
 }
 
-/// `path`'s stem with anything but letters, digits, `_` and `-` replaced.
-fn id_from(path: &Path) -> String {
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let id: String = stem
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    if id.is_empty() { "user_mug".into() } else { id }
-}
-
 pub fn run(a: &Args) -> Result<String> {
     match &a.command {
         Command::Import(i) => import(i),
@@ -99,14 +80,7 @@ pub fn run(a: &Args) -> Result<String> {
 }
 
 fn import(a: &ImportArgs) -> Result<String> {
-    let id = a.id.clone().unwrap_or_else(|| id_from(&a.path));
-    if id.is_empty()
-        || !id
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-    {
-        bail!("--id {id:?}: use letters, digits, `_` and `-` only (it names files and is sent on the wire)");
-    }
+    let id = super::import_id(a.id.as_deref(), &a.path, "user_mug")?;
     let out = a.out.clone().unwrap_or_else(|| a.assets.join("mugs"));
     // Registered only when the mug goes into the assets folder's own `mugs/`.
     let index_path = a.assets.join("index.json");

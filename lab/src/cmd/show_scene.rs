@@ -7,8 +7,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use lhgd_engine::geometry::{Pose, Real};
 use lhgd_engine::scene::mesh::TriMesh;
+use lhgd_engine::scene::rack_family::RackSplit;
 use lhgd_engine::scene::success::verdict;
-use lhgd_engine::scene::{AssetLibrary, HangSide, hang_pose};
+use lhgd_engine::scene::{AssetLibrary, HangSide, Rack, hang_pose};
 
 use super::{dataset_file, out_file};
 use crate::render::{Camera, Drawable, PALETTE, RACK_GREY, render, tile};
@@ -28,12 +29,36 @@ pub struct Args {
     /// Also write the scene as `scene.obj` in the output folder.
     #[arg(long, num_args = 0..=1, value_name = "OLD_PATH")]
     pub obj: Option<Option<PathBuf>>,
-    /// Only this rack id.
+    /// Only these racks (ids of the paper's racks or of the rack family; repeatable).
     #[arg(long)]
-    pub rack: Option<String>,
+    pub rack: Vec<String>,
+    /// The rack family's racks of this split instead of the paper's
+    /// (`train`, `unseen`, `out-of-family`), at most `--limit` of them.
+    #[arg(long, value_enum, conflicts_with = "rack")]
+    pub family: Option<FamilySplit>,
+    #[arg(long, default_value_t = 12)]
+    pub limit: usize,
     /// Panel size in pixels.
     #[arg(long, default_value_t = 480)]
     pub panel_px: u32,
+}
+
+/// A split of the rack family, as a flag value.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum FamilySplit {
+    Train,
+    Unseen,
+    OutOfFamily,
+}
+
+impl From<FamilySplit> for RackSplit {
+    fn from(s: FamilySplit) -> RackSplit {
+        match s {
+            FamilySplit::Train => RackSplit::Train,
+            FamilySplit::Unseen => RackSplit::Unseen,
+            FamilySplit::OutOfFamily => RackSplit::OutOfFamily,
+        }
+    }
 }
 
 /// Render the scene(s); returns the success table and what was written.
@@ -46,9 +71,26 @@ pub fn run(opts: &Args) -> Result<String> {
     }
     let out_png = out_file(&opts.out, "show-scene", "scene.png")?;
     let lib = AssetLibrary::load(&opts.assets).context("loading assets")?;
-    let racks: Vec<_> = match opts.rack.as_deref() {
-        Some(id) => vec![lib.rack(id)?],
-        None => lib.racks.iter().collect(),
+    let racks: Vec<Rack> = match (&opts.family, opts.rack.as_slice()) {
+        (Some(split), _) => {
+            let mut r = lib.load_family(&[(*split).into()])?;
+            if r.is_empty() {
+                bail!(
+                    "{}: no family racks of that split; make them with `lhgd assets`",
+                    opts.assets.display()
+                );
+            }
+            r.truncate(opts.limit);
+            r
+        }
+        (None, []) => lib.racks.clone(),
+        (None, ids) => ids
+            .iter()
+            .map(|id| match lib.rack(id) {
+                Ok(r) => Ok(r.clone()),
+                Err(_) => lib.load_family_rack(id),
+            })
+            .collect::<Result<_, _>>()?,
     };
     if lib.mugs.is_empty() {
         bail!("{}: the asset folder holds no mugs", opts.assets.display());

@@ -14,7 +14,7 @@ use crate::dataset::samples::{CloudOptions, Sample};
 
 pub const MAGIC: [u8; 8] = *b"LHGDDATA";
 /// Bump on any change of [`Dataset`]'s layout.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// The file name `lhgd dataset` writes into its `--out` folder.
 pub const DATASET_FILE: &str = "dataset.lhgd";
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
@@ -22,6 +22,8 @@ const HEADER_LEN: usize = 8 + 4 + 8 + 4;
 /// Everything one `lhgd dataset` run produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Dataset {
+    /// The paper's racks or the rack family's training racks.
+    pub racks: crate::dataset::RackSet,
     pub variant: Variant,
     pub seed: u64,
     pub demos_per_pair: usize,

@@ -9,11 +9,14 @@ pub mod file;
 pub mod samples;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use lhgd_engine::scene::AssetLibrary;
 use lhgd_engine::scene::mug::MugSplit;
+use lhgd_engine::scene::rack_family::RackSplit;
+use lhgd_engine::scene::{AssetLibrary, Rack};
 use rand::SeedableRng;
+use rand::seq::IndexedRandom;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use demos::{DemoParams, demos_for_pair, pair_rng};
 use file::Dataset;
@@ -32,8 +35,78 @@ pub fn training_mugs(lib: &AssetLibrary) -> Vec<usize> {
         .collect()
 }
 
-/// Run every (training mug, hook) pair of `lib` in parallel, then derive the
-/// samples. Deterministic for a seed whatever the thread count.
+/// Which racks a dataset is made on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum RackSet {
+    /// The paper's five racks, every training mug on every hook.
+    Paper,
+    /// The training racks of the broad rack family, each hook with a few
+    /// training mugs drawn per hook (`--mugs-per-hook`): what a rack-general
+    /// model trains on. Held-out and paper racks never enter it.
+    Family,
+}
+
+/// The racks a dataset of `set` may be made on: for the family, the `Train`
+/// split only (the held-out guarantee for racks, as [`training_mugs`] is for mugs).
+pub fn dataset_racks(lib: &AssetLibrary, set: RackSet) -> Result<Vec<Rack>, lhgd_engine::scene::SceneError> {
+    match set {
+        RackSet::Paper => Ok(lib.racks.clone()),
+        RackSet::Family => lib.load_family(&[RackSplit::Train]),
+    }
+}
+
+/// RNG stream base of the family's per-hook mug draws.
+const MUG_DRAW_STREAM: u64 = 1 << 41;
+/// Free play a mug's opening keeps around a hook's section (m).
+const OPENING_PLAY: f32 = 0.0005;
+
+/// The (mug, rack, hook) pairs of a dataset: every training mug on every hook
+/// (paper racks), or `mugs_per_hook` training mugs drawn per hook among those
+/// whose opening admits the rod (family racks; one RNG stream per hook).
+pub fn pairs(
+    lib: &AssetLibrary,
+    racks: &[Rack],
+    set: RackSet,
+    mugs_per_hook: usize,
+    seed: u64,
+) -> Vec<(usize, usize, usize)> {
+    let mugs = training_mugs(lib);
+    let hooks: Vec<(usize, usize)> = racks
+        .iter()
+        .enumerate()
+        .flat_map(|(r, rack)| (0..rack.hooks.len()).map(move |h| (r, h)))
+        .collect();
+    match set {
+        RackSet::Paper => mugs
+            .iter()
+            .flat_map(|&m| hooks.iter().map(move |&(r, h)| (m, r, h)))
+            .collect(),
+        RackSet::Family => hooks
+            .iter()
+            .flat_map(|&(r, h)| {
+                let rod = racks[r].hooks[h].section.bounding_radius();
+                let fits: Vec<usize> = mugs
+                    .iter()
+                    .copied()
+                    .filter(|&m| {
+                        lib.mugs[m]
+                            .meta
+                            .handle_opening
+                            .is_some_and(|o| o.clearance >= rod + OPENING_PLAY)
+                    })
+                    .collect();
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(MUG_DRAW_STREAM + ((r as u64) << 4) + h as u64);
+                fits.sample(&mut rng, mugs_per_hook)
+                    .map(|&m| (m, r, h))
+                    .collect::<Vec<_>>()
+            })
+            .collect(),
+    }
+}
+
+/// The paper's dataset: every training mug on every hook of `lib.racks`.
 pub fn generate(
     lib: &AssetLibrary,
     params: &DemoParams,
@@ -41,15 +114,32 @@ pub fn generate(
     cloud: &CloudOptions,
     progress: &ProgressBar,
 ) -> Dataset {
-    let pairs: Vec<(usize, usize, usize)> = training_mugs(lib)
-        .into_iter()
-        .flat_map(|m| {
-            lib.racks
-                .iter()
-                .enumerate()
-                .flat_map(move |(r, rack)| (0..rack.hooks.len()).map(move |h| (m, r, h)))
-        })
-        .collect();
+    generate_on(
+        lib,
+        &lib.racks,
+        RackSet::Paper,
+        0,
+        params,
+        samples_per_demo,
+        cloud,
+        progress,
+    )
+}
+
+/// Run every pair of `lib` on `racks` in parallel, then derive the samples.
+/// Deterministic for a seed whatever the thread count.
+#[allow(clippy::too_many_arguments)]
+pub fn generate_on(
+    lib: &AssetLibrary,
+    racks: &[Rack],
+    set: RackSet,
+    mugs_per_hook: usize,
+    params: &DemoParams,
+    samples_per_demo: usize,
+    cloud: &CloudOptions,
+    progress: &ProgressBar,
+) -> Dataset {
+    let pairs = pairs(lib, racks, set, mugs_per_hook, params.seed);
     progress.set_length(pairs.len() as u64);
     progress.set_style(
         ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} pairs, {elapsed} (eta {eta})")
@@ -61,7 +151,7 @@ pub fn generate(
         .par_iter()
         .map(|&(m, r, h)| {
             let mut rng = pair_rng(params.seed, m, r, h);
-            let out = demos_for_pair(&lib.mugs[m], &lib.racks[r], h, params, &mut rng);
+            let out = demos_for_pair(&lib.mugs[m], &racks[r], h, params, &mut rng);
             progress.inc(1);
             out
         })
@@ -86,6 +176,7 @@ pub fn generate(
         })
         .collect();
     Dataset {
+        racks: set,
         variant: params.variant,
         seed: params.seed,
         demos_per_pair: params.demos,
