@@ -83,7 +83,7 @@ pub struct RequestLimits {
 impl Default for RequestLimits {
     fn default() -> Self {
         RequestLimits {
-            default_k: 32,
+            default_k: limits::DEFAULT_K,
             max_k: limits::MAX_K,
             max_points: limits::MAX_POINTS,
         }

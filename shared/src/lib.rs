@@ -26,6 +26,10 @@ pub mod limits {
     pub const MIN_POINTS: usize = 64;
     /// Most candidates per request.
     pub const MAX_K: usize = 64;
+    /// Candidates a daemon returns when a request leaves `k` at 0 and its
+    /// config does not set `request.default_k` (what `lhgd eval` reports as
+    /// "the daemon's default").
+    pub const DEFAULT_K: usize = 32;
     /// Most reverse-diffusion steps a request may ask for.
     pub const MAX_STEPS: usize = 1000;
     /// Longest instruction in bytes (UTF-8).

@@ -31,6 +31,7 @@ use lhgd_engine::scene::mug::MugSplit;
 use lhgd_engine::scene::rack_family::RackSplit;
 use lhgd_engine::scene::success::{OVERLAP_TOL, hook_through_handle};
 use lhgd_engine::scene::{AssetLibrary, HangSide, Mug, Rack};
+use lhgd_shared::limits;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -893,6 +894,77 @@ struct RackBench {
     judges: Judges,
 }
 
+/// Tilt bins of the per-tilt table (degrees, lower bound inclusive).
+const TILT_BINS: [(f32, f32); 5] = [
+    (0.0, 10.0),
+    (10.0, 20.0),
+    (20.0, 30.0),
+    (30.0, 35.0),
+    (35.0, 90.0),
+];
+
+/// The tilt of hook `h` of rack `id` among `racks`, from its family parameters.
+fn hook_tilt(racks: &[&Rack], id: &str, h: usize) -> Option<f32> {
+    let r = racks.iter().find(|r| r.meta.id == id)?;
+    Some(r.meta.params.as_ref()?.hooks.get(h)?.tilt_deg)
+}
+
+/// The outcomes of the trials `keep` selects.
+fn outcomes_where(v: &[(Trial, Outcome)], keep: impl Fn(&Trial) -> bool) -> Vec<&Outcome> {
+    v.iter().filter(|(t, _)| keep(t)).map(|(_, o)| o).collect()
+}
+
+/// The per-tilt table of the racks section: the user's setting on both kinds
+/// of held-out racks, and the unseen racks' trials with and without the mesh.
+fn per_tilt_rows(
+    unseen: &[Rack],
+    ood: &[Rack],
+    user_unseen: &[(Trial, Outcome)],
+    user_ood: &[(Trial, Outcome)],
+    known_unseen: &[(Trial, Outcome)],
+) -> Vec<Vec<String>> {
+    let racks: Vec<&Rack> = unseen.iter().chain(ood).collect();
+    let bin_of = |t: &Trial| {
+        let tilt = hook_tilt(&racks, &t.rack, t.hook?)?;
+        TILT_BINS.iter().position(|&(lo, hi)| tilt >= lo && tilt < hi)
+    };
+    let rate = |o: &[&Outcome], f: fn(&Outcome) -> bool| {
+        if o.is_empty() {
+            "–".to_string()
+        } else {
+            pct(o.iter().filter(|x| f(x)).count() as f64 / o.len() as f64)
+        }
+    };
+    TILT_BINS
+        .iter()
+        .enumerate()
+        .filter_map(|(b, &(lo, hi))| {
+            let of = |v| outcomes_where(v, |t| bin_of(t) == Some(b));
+            let both: Vec<&Outcome> = of(user_unseen).into_iter().chain(of(user_ood)).collect();
+            if both.is_empty() {
+                return None;
+            }
+            let label = if hi >= 90.0 {
+                format!("≥ {lo:.0}° (out of family)")
+            } else {
+                format!("{lo:.0}–{hi:.0}°")
+            };
+            Some(vec![
+                label,
+                both.len().to_string(),
+                rate(&both, |x| x.total),
+                rate(&both, |x| x.drop),
+                rate(&both, |x| x.nt_one),
+                format!(
+                    "{} / {}",
+                    rate(&of(user_unseen), |x| x.total),
+                    rate(&of(known_unseen), |x| x.total)
+                ),
+            ])
+        })
+        .collect()
+}
+
 /// Every instruction that picks one hook of `r` by what it looks like (the
 /// phrasings grounding lists as valid), then "any hook".
 fn attribute_cases(r: &Rack) -> Vec<Case> {
@@ -1505,12 +1577,18 @@ impl Bench<'_> {
         let mut per_attribute: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
         // Per held-out rack: (trials, successes, drop-test hangs).
         let mut per_rack: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
-        let mut run = |name: &str, p: &Pipeline, racks: &[&Rack], base: u64, tally: bool| {
+        let mut run = |name: &str,
+                       p: &Pipeline,
+                       racks: &[&Rack],
+                       base: u64,
+                       tally: bool,
+                       setting: Setting,
+                       k: usize| {
             let (trials, skipped) = feasible_of(
-                self.trials_n(&self.unseen, racks, &attribute_cases, base, USER, n),
+                self.trials_n(&self.unseen, racks, &attribute_cases, base, setting, n),
                 racks,
             );
-            let outcomes = run_trials(p, &rb.judges, &rb.demos, &trials, self.o.k, name);
+            let outcomes = run_trials(p, &rb.judges, &rb.demos, &trials, k, name);
             if tally {
                 for (t, x) in trials.iter().zip(&outcomes) {
                     if t.hook.is_none() {
@@ -1543,28 +1621,69 @@ impl Bench<'_> {
             ]);
             let mut j = row_json(&r);
             j["skipped_infeasible"] = json!(skipped);
+            j["k"] = json!(k);
             js.push(j);
+            trials.into_iter().zip(outcomes).collect::<Vec<_>>()
         };
-        run(
+        let k = self.o.k;
+        let user_unseen = run(
             "unseen racks of the family, rack-general model",
             &rb.model,
             &unseen,
             80,
             true,
+            USER,
+            k,
         );
-        run(
+        let user_ood = run(
             "out-of-family racks, rack-general model",
             &rb.model,
             &ood,
             81,
             true,
+            USER,
+            k,
         );
+        // The same trials (seeds, scenes, clouds) with what a user lacks: the
+        // mug's exact mesh for GDC. The gap to the first row is what the
+        // unknown mug's completed model costs on these racks.
+        let known = Setting {
+            mesh: MeshGiven::Exact,
+            ..USER
+        };
+        let known_unseen = run(
+            "unseen racks of the family, rack-general model, known mesh (privileged)",
+            &rb.model,
+            &unseen,
+            80,
+            false,
+            known,
+            k,
+        );
+        // The daemon answers with K = `limits::DEFAULT_K` unless a request or its
+        // config asks for another: the K a user gets out of the box.
+        let daemon_k = if self.o.quick { k } else { limits::DEFAULT_K };
+        if daemon_k != k {
+            run(
+                &format!(
+                    "unseen racks of the family, rack-general model, K = {daemon_k} (the daemon's default)"
+                ),
+                &rb.model,
+                &unseen,
+                80,
+                false,
+                USER,
+                daemon_k,
+            );
+        }
         run(
             "the paper's five racks, rack-general model",
             &rb.model,
             &self.racks,
             82,
             false,
+            USER,
+            k,
         );
         run(
             "the paper's five racks, rack-specific model (`lhgd`)",
@@ -1572,14 +1691,23 @@ impl Bench<'_> {
             &self.racks,
             82,
             false,
+            USER,
+            k,
         );
+        let k_note = if daemon_k != k {
+            format!(
+                "; the *K = {daemon_k}* row runs them again with the daemon's default number of candidates (the other rows use K = {k}, this run's `--k`)"
+            )
+        } else {
+            String::new()
+        };
         let mut body = String::from(
             "## Your own rack — racks never trained on, hooks named by what they look like (issue #18)\n\n",
         );
         body += &format!(
-            "The rack-general model (`lhgd_racks/`, conditioned on the grounded hook and working in its frame) on held-out racks: {} unseen instances of the rack family and {} out-of-family racks, never trained on, and the paper's five racks, which it never trained on either. Every instruction is a phrasing grounding lists as valid for that rack (\"the top hook\", \"the leftmost hook\", \"the second hook\", \"the tilted hook\" …, and \"any hook\"), so each hook is named by what it looks like; unseen mugs, the user's setting (unknown mug, one camera view + 1 mm noise, pose given), {n} trial(s) per (mug, rack, instruction), ΔT ∘ T_true judged by the mesh judge and the drop test. A combination physics cannot hang (a 55 mm mug on an 8 cm hook: no demo kept) is not asked (*skipped*). The last row is the paper's rack-specific model on the same trials of its own racks. *Right hook* = the top answer's handle is nearest the hook the instruction names.\n\n",
+            "The rack-general model (`lhgd_racks/`, conditioned on the grounded hook and working in its frame) on held-out racks: {} unseen instances of the rack family and {} out-of-family racks, never trained on, and the paper's five racks, which it never trained on either. Every instruction is a phrasing grounding lists as valid for that rack (\"the top hook\", \"the leftmost hook\", \"the second hook\", \"the tilted hook\" …, and \"any hook\"), so each hook is named by what it looks like; unseen mugs, the user's setting (unknown mug, one camera view + 1 mm noise, pose given), {n} trial(s) per (mug, rack, instruction), ΔT ∘ T_true judged by the mesh judge and the drop test. A combination physics cannot hang (a 55 mm mug on an 8 cm hook: no demo kept) is not asked (*skipped*). The *known mesh (privileged)* row runs the first row's trials (same seeds, scenes and clouds) with the mug's exact mesh for GDC, so the gap between the two is what the unknown mug's completed model costs{k_note}. The last row is the paper's rack-specific model on the same trials of its own racks. *Right hook* = the top answer's handle is nearest the hook the instruction names.\n\n",
             unseen.len(),
-            ood.len()
+            ood.len(),
         );
         body += &md_table(
             &[
@@ -1607,6 +1735,19 @@ impl Bench<'_> {
             })
             .collect();
         body += &md_table(&["attribute", "trials", "right hook", "SR_total"], &attr_rows);
+        body += "\nPer tilt of the hook the instruction names (\"any hook\" trials left out; tilt up from level, the family spans 0–35°). The known-mesh column runs the same trials of the unseen racks with the mug's exact mesh for GDC (privileged): where the two differ, the unknown mug's completed model is what fails; where both are low, the network.\n\n";
+        let tilt_rows = per_tilt_rows(&rb.unseen, &rb.ood, &user_unseen, &user_ood, &known_unseen);
+        body += &md_table(
+            &[
+                "tilt of the named hook",
+                "trials",
+                "SR_total",
+                "drop",
+                "SR_nt",
+                "unseen racks: SR_total, unknown mug / known mesh",
+            ],
+            &tilt_rows,
+        );
         body += "\nPer held-out rack (its mount, then per hook: length, tilt, rod radius or bar in mm, `J` a J tip, `c` curved up):\n\n";
         let rack_rows: Vec<Vec<String>> = rb
             .unseen
