@@ -1120,9 +1120,18 @@ impl Bench<'_> {
             },
         )?;
         let s = |cloud, given, mesh| Setting { cloud, given, mesh };
-        // (setting, P = 8 proposals, seed base). The imported-mesh row shares
-        // the primary row's seeds: the same scenes and clouds, only the
-        // collision model differs.
+        // (setting, P = 8 proposals, seed base). The imported-mesh and the
+        // daemon-K rows share the primary row's seeds: the same scenes and
+        // clouds, only the collision model or the number of candidates differs.
+        let daemon_k = if self.o.quick { self.o.k } else { limits::DEFAULT_K };
+        let k_row_note = if daemon_k != self.o.k {
+            format!(
+                " The *K = {daemon_k} (the daemon's default)* row runs the primary row's trials (same seeds, scenes and clouds) with the number of candidates a daemon returns unless asked otherwise; every other row uses this run's `--k` (K = {}).",
+                self.o.k
+            )
+        } else {
+            String::new()
+        };
         let settings = [
             (USER, false, 10),
             (s(Cloud::SingleView, Given::True, MeshGiven::Imported), false, 10),
@@ -1141,7 +1150,9 @@ impl Bench<'_> {
             (s(Cloud::Full, Given::True, MeshGiven::Exact), false, 15),
         ];
         let mut js = Vec::new();
-        body += "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples; *handle in view* = the trials whose cloud shows the handle (≥ 10 points on the free part of its tube, from the true geometry: `judge::handle_seen`), and SR_total among those and among the others — a camera behind the mug shows no handle to thread. The *mesh imported from an awkward file* row runs the primary row's trials (same seeds, scenes and clouds) with a mesh of the mug as a user would have it — written in millimetres or centimetres, y-up or turned anywhere, as STL or OBJ, some with an open rim (`lab::awkward`) — and brought back by `lhgd mug import`'s code: GDC checks collisions with that mesh; the judge still judges the real mug. Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n";
+        body += &format!(
+            "## The user's setting first — unknown mug, one camera view (each hook named, LHGD Dataset 2)\n\nThe first row of each block is the primary number: what a user with their own mug (no mesh) and one depth camera gets. *Privileged* rows are given what a user does not have (the whole surface, or the mug's exact mesh). Every verdict judges ΔT ∘ T_true; success uses the independent mesh judge; *drop* = the top answer released in rapier (run on every top answer) still hangs on the named hook after 2 s; *settle* = how far it moved while settling; SR_nt = one raw sample (the paper's definition), top-1 raw = the best-ranked of K raw samples; *handle in view* = the trials whose cloud shows the handle (≥ 10 points on the free part of its tube, from the true geometry: `judge::handle_seen`), and SR_total among those and among the others — a camera behind the mug shows no handle to thread. The *mesh imported from an awkward file* row runs the primary row's trials (same seeds, scenes and clouds) with a mesh of the mug as a user would have it — written in millimetres or centimetres, y-up or turned anywhere, as STL or OBJ, some with an open rim (`lab::awkward`) — and brought back by `lhgd mug import`'s code: GDC checks collisions with that mesh; the judge still judges the real mug.{k_row_note} Intervals: Wilson 95 % over distinct (mug, rack, instruction) combinations.\n\n"
+        );
         for (split, mugs) in [
             ("unseen instances", &self.unseen),
             ("out-of-family mugs", &self.ood),
@@ -1149,19 +1160,41 @@ impl Bench<'_> {
             let mut rows = Vec::new();
             let mut flag_rows = Vec::new();
             let mut unseen_rows = Vec::new();
-            for (i, &(setting, proposals, base)) in settings.iter().enumerate() {
+            // The primary row again with the daemon's default K, right after it.
+            let with_k = settings
+                .iter()
+                .enumerate()
+                .flat_map(|(i, &(setting, proposals, base))| {
+                    let again =
+                        (i == 0 && daemon_k != self.o.k).then_some((setting, proposals, base, daemon_k));
+                    std::iter::once((setting, proposals, base, self.o.k)).chain(again)
+                });
+            for (i, (setting, proposals, base, k)) in with_k.enumerate() {
                 let t = self.trials_for(mugs, &self.racks, &each_hook, base, setting);
                 let mut label = setting.label();
                 if proposals {
                     label += ", P = 8 GDC proposals";
                 }
+                let k_said = if k != self.o.k {
+                    format!(", K = {k} (the daemon's default)")
+                } else {
+                    String::new()
+                };
+                label += &k_said;
                 if i == 0 {
                     label = format!("**{label} (primary)**");
                 }
-                let r = self.run(
-                    if proposals { &p8 } else { &self.lhgd },
-                    &t,
-                    &format!("{split}: {}", setting.label()),
+                let what = format!("{split}: {}{k_said}", setting.label());
+                let r = summarise(
+                    &what,
+                    &run_trials(
+                        if proposals { &p8 } else { &self.lhgd },
+                        &self.judges,
+                        &self.demos,
+                        &t,
+                        k,
+                        &what,
+                    ),
                 );
                 rows.push(vec![
                     label,
@@ -1201,6 +1234,7 @@ impl Bench<'_> {
                 }
                 let mut j = row_json(&r);
                 j["split"] = json!(split);
+                j["k"] = json!(k);
                 js.push(j);
             }
             body += &format!(
