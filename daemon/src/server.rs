@@ -272,10 +272,13 @@ fn service_name(s: &str) -> Result<ServiceName, ServeError> {
 
 impl Daemon {
     pub fn new(pipeline: Pipeline, config: Config, hooks_for_tests: TestHooks) -> Daemon {
+        // From the racks the pipeline serves, not the asset library: a rack
+        // the config names by path (a user's import) is not in the library,
+        // and its answers would name no hook.
         let hooks = pipeline
             .racks()
             .iter()
-            .filter_map(|id| pipeline.assets.rack(id).ok())
+            .filter_map(|id| pipeline.served_rack(id))
             .map(|r| {
                 (
                     r.meta.id.clone(),

@@ -191,3 +191,69 @@ fn the_shipped_rack_general_model_never_saw_a_held_out_or_paper_rack() {
     let train = lib.load_family(&[RackSplit::Train]).unwrap();
     assert!(trained.keys().all(|id| train.iter().any(|r| &r.meta.id == id)));
 }
+
+/// Through the daemon process: a rack its config names by path (a user's
+/// import, not in the asset library) is served, and each answer names the
+/// hook the instruction chose — index and label — with every candidate on
+/// it. The daemon once built its answers' hook table from the asset library
+/// alone, so a user's rack answered "any hook" to "the blue hook".
+#[test]
+fn the_daemon_serves_a_user_rack_by_path_and_its_answers_name_the_chosen_hook() {
+    use lhgd_client::{Client, ClientConfig};
+    use lhgd_tests::clients::mug_query;
+    use lhgd_tests::harness::{DaemonProcess, small_config, unique_service};
+
+    let dir = tempfile::tempdir().unwrap();
+    let rack_json = user_rack(dir.path());
+    let service = unique_service("user-rack");
+    let racks = format!("racks = [\"rack_height\", {:?}]", rack_json.display().to_string());
+    let config = small_config(
+        dir.path(),
+        &service,
+        &[
+            ("weights/lhgd\"", "weights/lhgd_racks\""),
+            ("racks = [\"rack_height\"]", &racks),
+        ],
+    );
+    let daemon = DaemonProcess::start(
+        Path::new(env!("CARGO_BIN_EXE_lhgd-test-daemon")),
+        &config,
+        &service,
+        &[],
+        std::time::Duration::from_secs(60),
+    );
+    let client = Client::connect(&ClientConfig {
+        service: service.clone(),
+        timeout: std::time::Duration::from_secs(60),
+        ..ClientConfig::default()
+    })
+    .unwrap();
+    let rack = Rack::load(&rack_json).unwrap();
+    let facts = RackFacts::of(&rack);
+    for instruction in ["place the mug on the blue hook", "place the mug on the last hook"] {
+        let want = ground(instruction, &facts).unwrap().hook.unwrap();
+        let q = lhgd_client::GoalQuery {
+            rack: "workshop".into(),
+            instruction: lhgd_client::Instruction::Text(instruction.into()),
+            ..mug_query(2, 512, 4)
+        };
+        let a = client
+            .plan(&q)
+            .unwrap_or_else(|e| panic!("{instruction}: {e}\n{}", daemon.log_text()));
+        assert_eq!(
+            a.hook,
+            Some((want as u8, rack.hooks[want].label.clone())),
+            "{instruction}"
+        );
+        assert!(
+            a.candidates.iter().all(|c| c.hook as usize == want),
+            "{instruction}: {:?}",
+            a.candidates
+        );
+    }
+    // Both phrasings must not pick the same hook, or the test tells nothing.
+    assert_ne!(
+        ground("the blue hook", &facts).unwrap().hook,
+        ground("the last hook", &facts).unwrap().hook
+    );
+}
