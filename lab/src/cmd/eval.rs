@@ -1652,6 +1652,8 @@ impl Bench<'_> {
                 pct(r.right_hook),
                 pct(r.sr_nt),
                 pct(r.rejected),
+                pct(r.handle_seen),
+                format!("{} / {}", pct_or_dash(r.sr_seen), pct_or_dash(r.sr_hidden)),
             ]);
             let mut j = row_json(&r);
             j["skipped_infeasible"] = json!(skipped);
@@ -1739,7 +1741,7 @@ impl Bench<'_> {
             "## Your own rack — racks never trained on, hooks named by what they look like (issue #18)\n\n",
         );
         body += &format!(
-            "The rack-general model (`lhgd_racks/`, conditioned on the grounded hook and working in its frame) on held-out racks: {} unseen instances of the rack family and {} out-of-family racks, never trained on, and the paper's five racks, which it never trained on either. Every instruction is a phrasing grounding lists as valid for that rack (\"the top hook\", \"the leftmost hook\", \"the second hook\", \"the tilted hook\" …, and \"any hook\"), so each hook is named by what it looks like; unseen mugs, the user's setting (unknown mug, one camera view + 1 mm noise, pose given), {n} trial(s) per (mug, rack, instruction), ΔT ∘ T_true judged by the mesh judge and the drop test. A combination physics cannot hang (a 55 mm mug on an 8 cm hook: no demo kept) is not asked (*skipped*). The *known mesh (privileged)* row runs the first row's trials (same seeds, scenes and clouds) with the mug's exact mesh for GDC, so the gap between the two is what the unknown mug's completed model costs{k_note}. The last row is the paper's rack-specific model on the same trials of its own racks. *Right hook* = the top answer's handle is nearest the hook the instruction names.\n\n",
+            "The rack-general model (`lhgd_racks/`, conditioned on the grounded hook and working in its frame) on held-out racks: {} unseen instances of the rack family and {} out-of-family racks, never trained on, and the paper's five racks, which it never trained on either. Every instruction is a phrasing grounding lists as valid for that rack (\"the top hook\", \"the leftmost hook\", \"the second hook\", \"the tilted hook\" …, and \"any hook\"), so each hook is named by what it looks like; unseen mugs, the user's setting (unknown mug, one camera view + 1 mm noise, pose given), {n} trial(s) per (mug, rack, instruction), ΔT ∘ T_true judged by the mesh judge and the drop test. A combination physics cannot hang (a 55 mm mug on an 8 cm hook: no demo kept) is not asked (*skipped*). The *known mesh (privileged)* row runs the first row's trials (same seeds, scenes and clouds) with the mug's exact mesh for GDC, so the gap between the two is what the unknown mug's completed model costs{k_note}. The last row is the paper's rack-specific model on the same trials of its own racks. *Right hook* = the top answer's handle is nearest the hook the instruction names; *handle in view* = the trials whose cloud shows the handle (as in the settings table), and SR_total among those and among the others.\n\n",
             unseen.len(),
             ood.len(),
         );
@@ -1753,6 +1755,8 @@ impl Bench<'_> {
                 "right hook",
                 "SR_nt",
                 "rejected",
+                "handle in view",
+                "SR_total: handle seen / hidden",
             ],
             &rows,
         );
