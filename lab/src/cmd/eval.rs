@@ -820,6 +820,11 @@ fn pct(v: f64) -> String {
 }
 
 /// [`pct`], or a dash for a rate over no trials.
+/// `k` of `n` as a percentage (0 % of none).
+fn pct_of(k: usize, n: usize) -> String {
+    pct(k as f64 / n.max(1) as f64)
+}
+
 fn pct_or_dash(v: f64) -> String {
     if v.is_finite() { pct(v) } else { "–".into() }
 }
@@ -1763,14 +1768,7 @@ impl Bench<'_> {
         body += "\nPer attribute (held-out racks of both kinds; the word the instruction used → how often the top answer went to the hook it names, and SR_total):\n\n";
         let attr_rows: Vec<Vec<String>> = per_attribute
             .iter()
-            .map(|(w, &(n, right, ok))| {
-                vec![
-                    w.clone(),
-                    n.to_string(),
-                    pct(right as f64 / n.max(1) as f64),
-                    pct(ok as f64 / n.max(1) as f64),
-                ]
-            })
+            .map(|(w, &(n, right, ok))| vec![w.clone(), n.to_string(), pct_of(right, n), pct_of(ok, n)])
             .collect();
         body += &md_table(&["attribute", "trials", "right hook", "SR_total"], &attr_rows);
         body += "\nPer tilt of the hook the instruction names (\"any hook\" trials left out; tilt up from level, the family spans 0–35°). The known-mesh column runs the same trials of the unseen racks with the mug's exact mesh for GDC (privileged): where the two differ, the unknown mug's completed model is what fails; where both are low, the network.\n\n";
@@ -1822,8 +1820,8 @@ impl Bench<'_> {
                     r.meta.id.clone(),
                     what,
                     n.to_string(),
-                    pct(ok as f64 / n.max(1) as f64),
-                    pct(hangs as f64 / n.max(1) as f64),
+                    pct_of(ok, n),
+                    pct_of(hangs, n),
                 ]
             })
             .collect();
