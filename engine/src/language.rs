@@ -648,25 +648,20 @@ mod tests {
                     h.label
                 );
             }
-            // Every rack's hooks leave toward +x (right) and −x (left), seen from its front.
-            assert_eq!(
-                picks("the right hook", &rack),
-                Some(p.hooks[0].label.clone()),
-                "{}",
-                p.id
-            );
-            assert_eq!(
-                picks("the leftmost hook", &rack),
-                Some(p.hooks[1].label.clone()),
-                "{}",
-                p.id
-            );
-            assert_eq!(
-                picks("the first hook", &rack),
-                Some(p.hooks[1].label.clone()),
-                "{}",
-                p.id
-            );
+            // Every rack's hooks leave toward +x (right) and −x (left), seen
+            // from its front; the first from the post is the left one.
+            for (said, hook) in [
+                ("the right hook", 0),
+                ("the leftmost hook", 1),
+                ("the first hook", 1),
+            ] {
+                assert_eq!(
+                    picks(said, &rack),
+                    Some(p.hooks[hook].label.clone()),
+                    "{}: {said}",
+                    p.id
+                );
+            }
         }
     }
 
