@@ -94,6 +94,13 @@ impl Args {
     fn trials(&self) -> usize {
         if self.quick { 1 } else { self.trials }
     }
+
+    /// The K a daemon answers with unless a request or its config asks for
+    /// another (the K a user gets out of the box); `--k` under `--quick`, so
+    /// the smoke run adds no rows.
+    fn daemon_k(&self) -> usize {
+        if self.quick { self.k } else { limits::DEFAULT_K }
+    }
 }
 
 /// The heading that starts the part of a report `lhgd eval` keeps: everything
@@ -819,12 +826,12 @@ fn pct(v: f64) -> String {
     format!("{:.1} %", v * 100.0)
 }
 
-/// [`pct`], or a dash for a rate over no trials.
 /// `k` of `n` as a percentage (0 % of none).
 fn pct_of(k: usize, n: usize) -> String {
     pct(k as f64 / n.max(1) as f64)
 }
 
+/// [`pct`], or a dash for a rate over no trials.
 fn pct_or_dash(v: f64) -> String {
     if v.is_finite() { pct(v) } else { "–".into() }
 }
@@ -933,12 +940,9 @@ fn per_tilt_rows(
         let tilt = hook_tilt(&racks, &t.rack, t.hook?)?;
         TILT_BINS.iter().position(|&(lo, hi)| tilt >= lo && tilt < hi)
     };
+    // 0 / 0 is NaN: a dash for a bin with no trials.
     let rate = |o: &[&Outcome], f: fn(&Outcome) -> bool| {
-        if o.is_empty() {
-            "–".to_string()
-        } else {
-            pct(o.iter().filter(|x| f(x)).count() as f64 / o.len() as f64)
-        }
+        pct_or_dash(o.iter().filter(|x| f(x)).count() as f64 / o.len() as f64)
     };
     TILT_BINS
         .iter()
@@ -1108,10 +1112,12 @@ impl Bench<'_> {
 
     /// Runs `trials` on `p` and summarises them as one row.
     fn run(&self, p: &Pipeline, trials: &[Trial], what: &str) -> Row {
-        summarise(
-            what,
-            &run_trials(p, &self.judges, &self.demos, trials, self.o.k, what),
-        )
+        self.run_k(p, trials, what, self.o.k)
+    }
+
+    /// [`Bench::run`] with K = `k` candidates per plan.
+    fn run_k(&self, p: &Pipeline, trials: &[Trial], what: &str, k: usize) -> Row {
+        summarise(what, &run_trials(p, &self.judges, &self.demos, trials, k, what))
     }
 
     fn settings(&self) -> Result<Section> {
@@ -1128,7 +1134,7 @@ impl Bench<'_> {
         // (setting, P = 8 proposals, seed base). The imported-mesh and the
         // daemon-K rows share the primary row's seeds: the same scenes and
         // clouds, only the collision model or the number of candidates differs.
-        let daemon_k = if self.o.quick { self.o.k } else { limits::DEFAULT_K };
+        let daemon_k = self.o.daemon_k();
         let k_row_note = if daemon_k != self.o.k {
             format!(
                 " The *K = {daemon_k} (the daemon's default)* row runs the primary row's trials (same seeds, scenes and clouds) with the number of candidates a daemon returns unless asked otherwise; every other row uses this run's `--k` (K = {}).",
@@ -1190,17 +1196,7 @@ impl Bench<'_> {
                     label = format!("**{label} (primary)**");
                 }
                 let what = format!("{split}: {}{k_said}", setting.label());
-                let r = summarise(
-                    &what,
-                    &run_trials(
-                        if proposals { &p8 } else { &self.lhgd },
-                        &self.judges,
-                        &self.demos,
-                        &t,
-                        k,
-                        &what,
-                    ),
-                );
+                let r = self.run_k(if proposals { &p8 } else { &self.lhgd }, &t, &what, k);
                 rows.push(vec![
                     label,
                     pct_ci(&r),
@@ -1701,9 +1697,7 @@ impl Bench<'_> {
             known,
             k,
         );
-        // The daemon answers with K = `limits::DEFAULT_K` unless a request or its
-        // config asks for another: the K a user gets out of the box.
-        let daemon_k = if self.o.quick { k } else { limits::DEFAULT_K };
+        let daemon_k = self.o.daemon_k();
         if daemon_k != k {
             run(
                 &format!(
