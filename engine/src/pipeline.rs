@@ -406,7 +406,7 @@ impl Pipeline {
                     {
                         if table.get(label).is_none() {
                             return Err(LoadError::Config(format!(
-                                "rack `{}`: the model {} is conditioned on its training racks' hook labels,                                  and its instruction table {} has no embedding for `{label}`; serve this                                  rack with a rack-general model (assets/weights/lhgd_racks)",
+                                "rack `{}`: the model {} is conditioned on its training racks' hook labels, and its instruction table {} has no embedding for `{label}`; serve this rack with a rack-general model (assets/weights/lhgd_racks)",
                                 r.meta.id,
                                 config.weights.display(),
                                 table_path.display()
@@ -480,17 +480,19 @@ impl Pipeline {
         &self.racks
     }
 
+    /// What is served for rack `id`.
+    fn served(&self, id: &str) -> Option<&Served> {
+        self.served.iter().find(|s| s.rack.meta.id == id)
+    }
+
     /// A served rack by id.
     pub fn served_rack(&self, id: &str) -> Option<&Rack> {
-        self.served.iter().find(|s| s.rack.meta.id == id).map(|s| &s.rack)
+        self.served(id).map(|s| &s.rack)
     }
 
     /// The instructions valid for a served rack.
     pub fn valid_instructions(&self, id: &str) -> Option<Vec<String>> {
-        self.served
-            .iter()
-            .find(|s| s.rack.meta.id == id)
-            .map(|s| s.facts.valid())
+        self.served(id).map(|s| s.facts.valid())
     }
 
     fn validate(&self, q: &GoalQuery) -> Result<Valid, PlanError> {
