@@ -185,16 +185,19 @@ fn the_unknown_mug_model_flags_true_penetrations_and_keeps_free_poses_free() {
         new.deep.1 >= 50 && new.free.1 >= 50,
         "too few poses of a kind: {new:?}"
     );
-    // Issue #14 asks for 99 % / 95 %; this model reaches 84 % / 91 % here
+    // Issue #14 asks for 99 % / 95 %; this model reaches 85.5 % / 93.9 % here
     // (most misses are views that do not show the handle at all; on the views
-    // that do, 89 % / 89 %). Measured once on 4 views per mug and rack (the
-    // views that show the handle: 413 deep and 1 117 free poses), the fitted
+    // that do, 90.9 % / 92.4 %). The whole-loop fit (`param_loop`, chosen on
+    // training mugs) took the free poses kept free from 89.2 % to 93.9 % here
+    // (views showing the handle: 86.7 % → 92.4 %) and left the flagged deep
+    // ones at 85.5 %. Measured once on 4 views per mug and rack before it (the
+    // views that show the handle: 413 deep and 1 117 free poses), the spline
     // centreline missed 38 deep poses and raised 80 false alarms where the
     // per-point centres missed 48 and raised 126. The bounds below hold what
     // it reaches, so a regression fails.
-    assert!(rate(new.deep) >= 0.78, "{table}");
+    assert!(rate(new.deep) >= 0.80, "{table}");
     assert!(rate(new.deep) >= rate(old.deep) + 0.1, "{table}");
-    assert!(rate(new.free) >= 0.86, "{table}");
+    assert!(rate(new.free) >= 0.90, "{table}");
 }
 
 /// The frame a user gives is never exact: perturbed by 5°/5 mm, or estimated
@@ -284,7 +287,7 @@ fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
     }
     // The refit may cost an exact frame a little, and must keep free much of
     // what an off frame's fattened body blocks (bounds hold what it reaches
-    // — about −2 and +22 points — so a regression fails).
+    // — about −2 and +27 points — so a regression fails).
     let (exact, off) = (&counts[0], &counts[1]);
     assert!(rate(exact[1].deep) >= rate(exact[0].deep) - 0.04, "{table}");
     assert!(rate(exact[1].free) >= rate(exact[0].free) - 0.04, "{table}");

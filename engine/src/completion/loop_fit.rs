@@ -60,6 +60,9 @@ const SAMPLES_PER_M: f64 = 4000.0;
 pub(super) struct LoopFit {
     pub centres: Vec<(Real, Real)>,
     pub rho: Real,
+    /// The loop plane's offset from the frame's y = 0 the fit found (m);
+    /// this spline fits none (0).
+    pub plane_offset: Real,
 }
 
 /// Clamped uniform cubic B-spline basis: the 4 non-zero weights at `t ∈ [0, 1]`
@@ -321,7 +324,11 @@ pub(super) fn fit(
             (c[0] as Real, c[1] as Real)
         })
         .collect();
-    Some(LoopFit { centres, rho })
+    Some(LoopFit {
+        centres,
+        rho,
+        plane_offset: 0.0,
+    })
 }
 
 #[cfg(test)]

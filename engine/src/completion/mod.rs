@@ -20,13 +20,16 @@
 //!   the front face); the centreline is placed s from the point, on the side
 //!   that faces the camera or where the other points of the tube lie (inward,
 //!   toward the opening, when they give no side: a front view sees the loop's
-//!   outer face), then smoothed across the loop by its neighbours' median; the
-//!   per-point centres start [`loop_fit`], which fits one smooth centreline
-//!   and ρ to all the points at once (each per-point centre scatters by
-//!   millimetres; the fit averages over hundreds of points); the footprint
+//!   outer face), then smoothed across the loop by its neighbours' median.
+//!   [`param_loop`] fits the whole loop — attachment to attachment, the parts
+//!   the view missed included — from a few numbers, with ρ and the plane's
+//!   offset from y = 0; where it declines, the per-point centres start
+//!   [`loop_fit`], which fits one smooth centreline and ρ to all the points
+//!   at once (each per-point centre scatters by millimetres; either fit
+//!   averages over hundreds of points); the footprint
 //!   is the union of disks of radius ρ around the centreline's samples, and
-//!   a point at height y lies in the tube when its projection is within
-//!   √(ρ² − y²) of one.
+//!   a point at height y above the loop's plane lies in the tube when its
+//!   projection is within √(ρ² − y²) of one.
 //!
 //! The frame it is given is never exact (estimated from the same cloud, or
 //! measured by the user's perception), so the body's axis is first refitted
@@ -47,6 +50,7 @@ use std::collections::HashMap;
 use crate::geometry::{Pose, Real, Vec3};
 
 mod loop_fit;
+mod param_loop;
 pub(crate) mod refit;
 
 /// Fewest handle points for the handle to count as seen
@@ -98,11 +102,20 @@ struct HandleSlab {
     block_max: Vec<Real>,
     nbx: usize,
     half_width: Real,
+    /// The loop's plane is y = `y0` ([`param_loop`] fits it; 0 otherwise).
+    y0: Real,
 }
 
 impl HandleSlab {
+    /// Height of a model-frame point above the loop's plane.
+    #[inline]
+    fn height_of(&self, p: Vec3) -> Real {
+        p.y - self.y0
+    }
+
     fn depth_at(&self, p: Vec3) -> Real {
-        let slab = self.half_width - p.y.abs();
+        let y = self.height_of(p);
+        let slab = self.half_width - y.abs();
         if slab <= 0.0 {
             return slab;
         }
@@ -119,14 +132,15 @@ impl HandleSlab {
         // depth) lies √((r − f)² + y²) from it. Never deeper than the slab
         // |y| ≤ r nor than f, so the bounds of `max_depth_in` still hold.
         let r = self.half_width;
-        r - (r - footprint).hypot(p.y)
+        r - (r - footprint).hypot(y)
     }
 
     /// `depth_at(p) > tol` for `tol ≥ 0`, without the square root where a
     /// bound already answers: the depth is never above the slab's nor the
     /// footprint's (see `depth_at`).
     fn deeper_than(&self, p: Vec3, tol: Real) -> bool {
-        if self.half_width - p.y.abs() <= tol {
+        let y = self.height_of(p);
+        if self.half_width - y.abs() <= tol {
             return false;
         }
         // floor(f) < 0 ⇔ f < 0, and for f ≥ 0 (or NaN) the cast truncates as
@@ -144,7 +158,7 @@ impl HandleSlab {
             return false;
         }
         let r = self.half_width;
-        exceeds_by_hypot(r, r - footprint, p.y, tol)
+        exceeds_by_hypot(r, r - footprint, y, tol)
     }
 
     /// The deepest footprint cell a point with `x ∈ [x_lo, x_hi]`,
@@ -543,15 +557,30 @@ impl CompletedMug {
         // The loop runs around the wall's point at the handle's mid-height.
         let mut zs: Vec<Real> = handle_pts.iter().map(|p| p.z).collect();
         let pivot = quantile(&mut zs, 0.5).map(|z| (body_radius(z), z));
-        let handle = Self::handle_slab(&handle_pts, &standoff, view, margin, pivot.filter(|_| fit_loop));
+        // The body's outer radius between the slices' centres, for the
+        // handle's parametric loop: continuous, so the fit's derivatives are.
+        let wall = |z: f64| -> f64 {
+            let t = (z / BIN as f64 - 0.5).clamp(0.0, (bins - 1) as f64);
+            let (i, f) = (t.floor() as usize, t.fract());
+            let j = (i + 1).min(bins - 1);
+            (radius[i] as f64 * (1.0 - f) + radius[j] as f64 * f) - margin as f64
+        };
+        let handle = Self::handle_slab(
+            &handle_pts,
+            &standoff,
+            view,
+            margin,
+            pivot.filter(|_| fit_loop),
+            fit_loop.then_some(&wall as &dyn Fn(f64) -> f64),
+        );
         let r_max = radius.iter().copied().fold(0.0, Real::max);
         let mut lo = Vec3::new(-r_max, -r_max, -margin);
         let mut hi = Vec3::new(r_max, r_max, rim + margin);
         if let Some(h) = &handle {
-            lo = lo.min(Vec3::new(h.x0, -h.half_width, h.z0));
+            lo = lo.min(Vec3::new(h.x0, h.y0 - h.half_width, h.z0));
             hi = hi.max(Vec3::new(
                 h.x0 + h.nx as Real * CELL,
-                h.half_width,
+                h.y0 + h.half_width,
                 h.z0 + h.nz as Real * CELL,
             ));
         }
@@ -574,6 +603,7 @@ impl CompletedMug {
         view: Option<Vec3>,
         margin: Real,
         loop_pivot: Option<(Real, Real)>,
+        wall: Option<&dyn Fn(f64) -> f64>,
     ) -> Option<HandleSlab> {
         if points.len() < 3 {
             return None;
@@ -650,10 +680,14 @@ impl CompletedMug {
         let centres = smooth_along_the_loop(&hoods, &centres);
         // One curve through all the points where they pin one; else the
         // per-point centres.
-        let fitted = loop_pivot.and_then(|pivot| loop_fit::fit(points, &centres, rho, RHO_RANGE, pivot));
-        let (centres, rho) = match fitted {
-            Some(fit) => (fit.centres, fit.rho),
-            None => (centres, rho),
+        // The whole loop from a few parameters where it explains the points
+        // (it models the parts the view missed, and the plane's offset);
+        // else one spline through them; else the per-point centres.
+        let whole = wall.and_then(|w| param_loop::fit(points, rho, RHO_RANGE, w));
+        let spline = || loop_pivot.and_then(|pivot| loop_fit::fit(points, &centres, rho, RHO_RANGE, pivot));
+        let (centres, rho, y0) = match whole.or_else(spline) {
+            Some(fit) => (fit.centres, fit.rho, fit.plane_offset),
+            None => (centres, rho, 0.0),
         };
         let r = rho + margin;
         let (mut x0, mut z0, mut x1, mut z1) = (
@@ -709,6 +743,7 @@ impl CompletedMug {
             block_max,
             nbx,
             half_width: rho + margin,
+            y0,
         })
     }
 
@@ -785,7 +820,7 @@ impl CompletedMug {
             }
         }
         self.handle.as_ref().is_some_and(|h| {
-            h.half_width - (c.y.abs() - r) > floor
+            h.half_width - (h.height_of(c).abs() - r) > floor
                 && h.max_depth_in((c.x - r, c.x + r), (c.z - r, c.z + r)) > floor
         })
     }
@@ -1029,6 +1064,7 @@ mod tests {
             block_max: vec![r; nbx * nbz],
             nbx,
             half_width: r,
+            y0: 0.0,
         }
     }
 

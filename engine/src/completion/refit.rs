@@ -27,9 +27,12 @@
 //! turned the frame by more than 1° in 23 views before, 7 after.
 //!
 //! Measured in `lab/tests/completion.rs` (held-out mugs, one view, no margin):
-//! with a frame 5°/5 mm off, the refit keeps 70 % of truly free poses free
-//! instead of 44 %; with an exact frame it costs about one point of flagged
-//! deep poses (81 % instead of 82 %) and nothing of free ones (97 %).
+//! with a frame 5°/5 mm off, the refit keeps 76 % of truly free poses free
+//! instead of 49 %; with an exact frame it costs about two points of flagged
+//! deep poses (81 % instead of 83 %) and nothing of free ones (95 %). Its
+//! sideways offset on one view is the least sure of its parameters; the
+//! handle's loop fit takes its plane's offset from the handle's own points
+//! (`param_loop`).
 //! `GdcParams::unknown_mug_refit_axis` turns it off. The
 //! handle plane's azimuth is *not* refitted: the slope of the handle points'
 //! y over x, tried, kept only 72 % of free poses free on exact frames (84 %
