@@ -678,8 +678,6 @@ impl CompletedMug {
             })
             .collect();
         let centres = smooth_along_the_loop(&hoods, &centres);
-        // One curve through all the points where they pin one; else the
-        // per-point centres.
         // The whole loop from a few parameters where it explains the points
         // (it models the parts the view missed, and the plane's offset);
         // else one spline through them; else the per-point centres.

@@ -24,7 +24,8 @@
 //! wall). Every seen tube point lies ρ from that curve in 3-D
 //! (`√(d² + (y − y0)²) = ρ`, d its distance from the curve in the plane);
 //! Levenberg–Marquardt with Huber weights fits the parameters to all points
-//! at once from a few starting shapes, keeping the best.
+//! at once from a few starting shapes, refining on the one that fits best
+//! after a few iterations.
 //!
 //! **Why the plane's offset.** The model is built in the frame the body's
 //! axis was refitted to ([`super::refit`]), and on one view the refit's
@@ -243,10 +244,12 @@ fn prior_rows(p: &Params, rho0: f64) -> [(usize, f64, f64); 5] {
     ]
 }
 
-/// Levenberg–Marquardt from `start`. A residual's derivative comes from the
-/// polyline's at the point's foot (the foot slides along the curve, which
-/// changes the distance only to second order); the polyline's vertices are
-/// differentiated by forward differences, once per iteration.
+/// Levenberg–Marquardt from `start`, at most `iterations` steps. A
+/// residual's derivative comes from the polyline's at the point's foot (the
+/// foot slides along the curve, which changes the distance only to second
+/// order); the polyline's vertices are differentiated once per iteration, in
+/// closed form for the parameters the curve is affine in and by forward
+/// differences for the three exponents.
 fn refine(
     shape: &Loop,
     mut p: Params,
@@ -373,8 +376,8 @@ pub(super) fn fit(
     if z_top - z_bot < 2.0 * rho0 || reach <= rho0 {
         return None;
     }
-    // A few starting shapes (round, D-like, boxy; skewed up or not); the
-    // best by cost after refinement.
+    // A few starting shapes (round, D-like, boxy; skewed up or not), each
+    // refined for a few iterations; the cheapest of them is refined on.
     let starts = [
         (1.0, 1.0, 1.0),
         (0.5, 0.8, 1.0),
