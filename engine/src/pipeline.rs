@@ -15,6 +15,7 @@ use std::time::Instant;
 
 use burn::prelude::Device;
 use lhgd_shared::{Status, limits};
+use rayon::prelude::*;
 
 use crate::gdc::{GdcError, GdcParams, MugModel, Scored, correct_and_rank, score_only};
 use crate::geometry::{Pose, Real, Vec3, compose, inverse, pose_to_array};
@@ -298,6 +299,9 @@ pub struct Pipeline {
 /// A query's parts in the shared diffusion batch: (index in the batch, the
 /// hook the part is conditioned on, `None` for a sentence model).
 type QueryParts = Vec<(usize, Option<usize>)>;
+
+/// A query's encoded parts for the shared diffusion, each with its hook ([`Pipeline::prepare`]).
+type Encoded = Vec<(Prepared, Option<usize>)>;
 
 /// A served rack and what requests read of it, computed once at load: its
 /// hooks' facts (grounding), and each hook's frame and descriptor (a
@@ -634,25 +638,41 @@ impl Pipeline {
         let t0 = Instant::now();
         let n = queries.len();
         let mut results: Vec<Option<Result<GoalAnswer, PlanError>>> = vec![None; n];
+        // Each per-query stage runs over the batch's queries in parallel (the
+        // daemon's batches): one query's mug completion, encoders or GDC tail
+        // no longer leaves the other core idle while its batch mates wait.
+        // Every stage of a query reads that query alone, so its answer is the
+        // same bits in any batch and on any thread (tests/tests/isolation.rs).
         let checked: Vec<Option<Valid>> = queries
-            .iter()
+            .par_iter()
+            .map(|q| self.validate(q))
+            .collect::<Vec<_>>()
+            .into_iter()
             .zip(&mut results)
-            .map(|(q, r)| self.validate(q).map_err(|e| *r = Some(Err(e))).ok())
+            .map(|(v, r)| v.map_err(|e| *r = Some(Err(e))).ok())
             .collect();
         let validate_us = t0.elapsed().as_micros() as u64;
         let t1 = Instant::now();
+        let encoded: Vec<Option<Result<Encoded, PlanError>>> = queries
+            .par_iter()
+            .zip(&checked)
+            .map(|(q, v)| {
+                let v = v.as_ref()?;
+                Some(if expired(q) {
+                    Err(PlanError::DeadlineExceeded(Stage::BeforeDiffusion))
+                } else {
+                    self.prepare(q, v)
+                })
+            })
+            .collect();
         let mut prepared = Vec::new();
         // Per query: its parts in `prepared` (one, or one per hook for "any
         // hook" with a rack-general model) and the hook of each part.
         let mut slot: Vec<Option<QueryParts>> = vec![None; n];
-        for (i, (q, v)) in queries.iter().zip(&checked).enumerate() {
-            let Some(v) = v else { continue };
-            if expired(q) {
-                results[i] = Some(Err(PlanError::DeadlineExceeded(Stage::BeforeDiffusion)));
-                continue;
-            }
-            match self.prepare(q, v) {
-                Ok(parts) => {
+        for (i, e) in encoded.into_iter().enumerate() {
+            match e {
+                None => {}
+                Some(Ok(parts)) => {
                     slot[i] = Some(
                         parts
                             .into_iter()
@@ -663,7 +683,7 @@ impl Pipeline {
                             .collect(),
                     );
                 }
-                Err(e) => results[i] = Some(Err(e)),
+                Some(Err(e)) => results[i] = Some(Err(e)),
             }
         }
         let encode_us = t1.elapsed().as_micros() as u64;
@@ -685,6 +705,8 @@ impl Pipeline {
                 .collect(),
         };
         let diffusion_us = t2.elapsed().as_micros() as u64;
+        // Each query's sampled poses (in the rack frame), or why it has none.
+        let mut to_finish: Vec<(usize, Vec<Pose>)> = Vec::new();
         for (i, q) in queries.iter().enumerate() {
             let (Some(parts), Some(v)) = (&slot[i], &checked[i]) else {
                 continue;
@@ -711,33 +733,44 @@ impl Pipeline {
                     }
                 }
             }
-            if let Some(e) = failed {
-                results[i] = Some(Err(e));
-                continue;
+            match failed {
+                Some(e) => results[i] = Some(Err(e)),
+                None => to_finish.push((i, poses)),
             }
-            if expired(q) {
-                results[i] = Some(Err(PlanError::DeadlineExceeded(Stage::AfterDiffusion)));
-                continue;
-            }
-            let t3 = Instant::now();
-            // A panic here is a bug; it answers this query `Internal` and no other.
-            let answer = catch_unwind(AssertUnwindSafe(|| self.finish(q, v, &poses)))
-                .unwrap_or_else(|panic| {
-                    Err(PlanError::Internal(format!(
-                        "panic in this request's GDC: {}",
-                        panic_message(panic.as_ref())
-                    )))
-                })
-                .map(|mut a| {
-                    a.timings = Timings {
-                        validate_us,
-                        encode_us,
-                        diffusion_us,
-                        gdc_us: t3.elapsed().as_micros() as u64,
-                        total_us: t0.elapsed().as_micros() as u64,
-                    };
-                    a
-                });
+        }
+        let finished: Vec<(usize, Result<GoalAnswer, PlanError>)> = to_finish
+            .into_par_iter()
+            .map(|(i, poses)| {
+                let (q, v) = (
+                    &queries[i],
+                    checked[i].as_ref().expect("a sampled query was validated"),
+                );
+                if expired(q) {
+                    return (i, Err(PlanError::DeadlineExceeded(Stage::AfterDiffusion)));
+                }
+                let t3 = Instant::now();
+                // A panic here is a bug; it answers this query `Internal` and no other.
+                let answer = catch_unwind(AssertUnwindSafe(|| self.finish(q, v, &poses)))
+                    .unwrap_or_else(|panic| {
+                        Err(PlanError::Internal(format!(
+                            "panic in this request's GDC: {}",
+                            panic_message(panic.as_ref())
+                        )))
+                    })
+                    .map(|mut a| {
+                        a.timings = Timings {
+                            validate_us,
+                            encode_us,
+                            diffusion_us,
+                            gdc_us: t3.elapsed().as_micros() as u64,
+                            total_us: t0.elapsed().as_micros() as u64,
+                        };
+                        a
+                    });
+                (i, answer)
+            })
+            .collect();
+        for (i, answer) in finished {
             results[i] = Some(answer);
         }
         results
@@ -750,7 +783,7 @@ impl Pipeline {
     /// "any hook" with a rack-general model — one part per hook of the rack,
     /// the K candidates dealt out in turn from hook `seed mod H`, each keeping
     /// the RNG stream it has as a candidate of the whole query.
-    fn prepare(&self, q: &GoalQuery, v: &Valid) -> Result<Vec<(Prepared, Option<usize>)>, PlanError> {
+    fn prepare(&self, q: &GoalQuery, v: &Valid) -> Result<Encoded, PlanError> {
         let served = &self.served[v.rack];
         match self.sampler.config.conditioning {
             Conditioning::Sentence => {

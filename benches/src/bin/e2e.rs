@@ -21,6 +21,7 @@
 //! Writes `e2e.json` and `e2e.png` into `--out` (default `benches/`) and
 //! prints a markdown table. Every loop is bounded; the run stops by itself.
 
+use std::io::{BufRead, Read, Write};
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -58,6 +59,10 @@ struct Args {
     /// A tiny run (2 requests, K ≤ 8, ≤ 2 clients) to check the harness works.
     #[arg(long)]
     quick: bool,
+    /// Only the rows of issue #15's batching target: K = 32 from 1, 2, 4 and
+    /// 8 clients, batching on and off (a few minutes instead of the whole set).
+    #[arg(long)]
+    only_batching: bool,
     #[arg(long, default_value = "benches")]
     out: PathBuf,
     // Worker mode (the coordinator re-executes itself with these).
@@ -108,6 +113,7 @@ fn worker(a: &Args) {
             for i in 0..a.warmup {
                 let _ = client.plan(&queries[i % queries.len()]);
             }
+            start_barrier();
             start = unix_ns();
             for i in 0..a.requests {
                 let t = Instant::now();
@@ -120,6 +126,7 @@ fn worker(a: &Args) {
         _ => {
             let mut s = UnixStream::connect(&a.target).expect("connect to the UDS baseline");
             let mut buf = Vec::new();
+            start_barrier();
             for i in 0..a.warmup + a.requests {
                 let q = &queries[i % queries.len()];
                 let Instruction::Text(text) = &q.instruction else {
@@ -154,6 +161,20 @@ fn worker(a: &Args) {
         "{}",
         json!({"rtt_ns": rtts, "errors": errors, "start_ns": start, "end_ns": unix_ns()})
     );
+}
+
+/// Say `ready` to the coordinator and wait for its `go`: every client of a
+/// row starts recording together, after all of them have built their
+/// queries (meshes sampled, views cast — seconds of CPU for 8 clients) and
+/// warmed up. Without it the first clients recorded while the others still
+/// built theirs on the same two cores, and the multi-client rows measured
+/// that contention. A closed stdin (the coordinator gone) also releases it.
+fn start_barrier() {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "ready").expect("tell the coordinator");
+    out.flush().expect("tell the coordinator");
+    let mut line = String::new();
+    let _ = std::io::stdin().lock().read_line(&mut line);
 }
 
 /// Latency summary of one configuration.
@@ -235,15 +256,39 @@ fn run_workers(
                     &points.to_string(),
                 ])
                 .args(["--k", &k.to_string(), "--seed", &(c as u64 + 1).to_string()])
+                .stdin(std::process::Stdio::piped())
                 .stdout(std::process::Stdio::piped())
                 .spawn()
                 .expect("spawn worker")
         })
         .collect();
+    // The start barrier (`start_barrier`): every worker's `ready`, then `go` to all.
+    let mut readers: Vec<_> = children
+        .into_iter()
+        .map(|mut c| {
+            let out = std::io::BufReader::new(c.stdout.take().expect("piped stdout"));
+            (c, out)
+        })
+        .collect();
+    for (_, out) in &mut readers {
+        let mut line = String::new();
+        out.read_line(&mut line).expect("worker stdout");
+        assert_eq!(line.trim(), "ready", "a worker ended before its start barrier");
+    }
+    for (c, _) in &mut readers {
+        let stdin = c.stdin.as_mut().expect("piped stdin");
+        stdin
+            .write_all(b"go\n")
+            .and_then(|_| stdin.flush())
+            .expect("release a worker");
+    }
     let (mut all, mut errors, mut start, mut end) = (Vec::new(), 0usize, u64::MAX, 0u64);
-    for c in children {
-        let out = c.wait_with_output().expect("worker");
-        let v: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("worker output: {e}"));
+    for (mut c, mut out) in readers {
+        let mut rest = Vec::new();
+        out.read_to_end(&mut rest).expect("worker stdout");
+        let status = c.wait().expect("worker");
+        assert!(status.success(), "a worker failed: {status}");
+        let v: Value = serde_json::from_slice(&rest).unwrap_or_else(|e| panic!("worker output: {e}"));
         all.extend(
             v["rtt_ns"]
                 .as_array()
@@ -411,6 +456,43 @@ fn idle_cpu_percent(pid: u32, window: Duration) -> f64 {
 /// Points of the large-cloud rows (smaller under `--quick`).
 fn big_cloud(quick: bool) -> usize {
     if quick { 2048 } else { 16384 }
+}
+
+/// One run of the batching rows only (`--only-batching`): K = 32, the
+/// harness mix, each client count with batching on and then off.
+fn run_batching(dir: &Path, requests: usize, warmup: usize, quick: bool) -> (Vec<Row>, (f64, f64)) {
+    let clients: &[usize] = if quick { &[1, 2] } else { &[1, 2, 4, 8] };
+    let k = if quick { 8 } else { 32 };
+    let mix = Load {
+        mix: "mix",
+        requests,
+        warmup,
+    };
+    let mut rows = Vec::new();
+    let started = Instant::now();
+    let mut d = start_daemon(dir, "e2e", &[], &[]);
+    let ready_s = started.elapsed().as_secs_f64();
+    let idle = idle_cpu_percent(d.pid(), Duration::from_secs(3));
+    for &c in clients {
+        rows.push(run_workers("iceoryx2", "iox", &d.service, c, &mix, 1024, k));
+    }
+    d.signal("TERM");
+    d.wait_exit(Duration::from_secs(60));
+    let mut d = start_daemon(dir, "e2e-nobatch", &[("max_batch = 8", "max_batch = 1")], &[]);
+    for &c in clients {
+        rows.push(run_workers(
+            "iceoryx2, batching off",
+            "iox",
+            &d.service,
+            c,
+            &mix,
+            1024,
+            k,
+        ));
+    }
+    d.signal("TERM");
+    d.wait_exit(Duration::from_secs(60));
+    (rows, (ready_s, idle))
 }
 
 /// One run of every configuration.
@@ -616,7 +698,11 @@ fn main() {
     let (all_runs, daemon): (Vec<Vec<Row>>, Vec<(f64, f64)>) = (0..runs)
         .map(|r| {
             eprintln!("run {} of {runs}", r + 1);
-            run_once(dir.path(), requests, ipc_requests, a.warmup, a.quick)
+            if a.only_batching {
+                run_batching(dir.path(), requests, a.warmup, a.quick)
+            } else {
+                run_once(dir.path(), requests, ipc_requests, a.warmup, a.quick)
+            }
         })
         .unzip();
     let combined = combine(&all_runs);

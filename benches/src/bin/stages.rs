@@ -12,6 +12,7 @@ use clap::Parser;
 use lhgd_benches::queries::{in_process, query};
 use lhgd_engine::pipeline::{Pipeline, PipelineConfig, Timings};
 use std::path::PathBuf;
+use std::time::Instant;
 
 #[global_allocator]
 static ALLOCATOR: lhgd_daemon::MiMalloc = lhgd_daemon::MiMalloc;
@@ -25,6 +26,9 @@ struct Args {
     k: usize,
     #[arg(long, default_value_t = 1024)]
     points: usize,
+    /// Batch sizes of the throughput table (queries per `Pipeline::plan` call).
+    #[arg(long, value_delimiter = ',', default_value = "1,4")]
+    batches: Vec<usize>,
 }
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {
@@ -92,4 +96,45 @@ fn main() {
         "\nStage cells: median / p90 over the requests. K = {}, {} points, T = 50.",
         a.k, a.points
     );
+    throughput(&p, &a);
+}
+
+/// What batching buys inside the pipeline, without IPC: the same requests
+/// (the harness mix) planned `b` per `plan` call, as the daemon's batches
+/// are; requests per second of wall time, each batch size timed twice in
+/// turn so that a slow stretch of the host shows as a spread.
+fn throughput(p: &Pipeline, a: &Args) {
+    let queries: Vec<_> = (0..a.requests)
+        .map(|i| in_process(query("mix", 2000 + (i % 64) as u64, a.points, a.k)))
+        .collect();
+    let mut rates: Vec<(usize, Vec<f64>)> = a.batches.iter().map(|&b| (b, Vec::new())).collect();
+    for _round in 0..2 {
+        for (b, r) in &mut rates {
+            let t = Instant::now();
+            for chunk in queries.chunks((*b).max(1)) {
+                for (i, ans) in p.plan(chunk).into_iter().enumerate() {
+                    ans.unwrap_or_else(|e| panic!("a request of a batch of {b} failed ({i}): {e}"));
+                }
+            }
+            r.push(queries.len() as f64 / t.elapsed().as_secs_f64());
+        }
+    }
+    println!("\n| queries per plan call | requests | req/s (two rounds) | vs 1 per call |");
+    println!("|---:|---:|---:|---:|");
+    let base = rates
+        .iter()
+        .find(|(b, _)| *b == 1)
+        .map(|(_, r)| r.iter().sum::<f64>() / r.len() as f64);
+    for (b, r) in &rates {
+        let mean = r.iter().sum::<f64>() / r.len() as f64;
+        let ratio = base.map_or("–".to_string(), |x| format!("{:.2}×", mean / x));
+        println!(
+            "| {b} | {} | {} | {ratio} |",
+            queries.len(),
+            r.iter()
+                .map(|x| format!("{x:.1}"))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        );
+    }
 }
