@@ -97,7 +97,10 @@ pub enum MugModel {
     /// An unknown mug: its observed cloud completed into a body of revolution
     /// and a mirror-symmetric handle ([`crate::completion`]), tested against
     /// the rack's surface samples; `samples` are its outer layer for C_GDC.
-    Completed { mug: CompletedMug, samples: Vec<Vec3> },
+    Completed {
+        mug: Box<CompletedMug>,
+        samples: Vec<Vec3>,
+    },
 }
 
 /// Thickness of the completed mug's layer that C_GDC samples (m): a real
@@ -138,7 +141,10 @@ impl MugModel {
     /// GDC's model of an already completed unknown mug.
     pub fn of_completed(mug: CompletedMug) -> MugModel {
         let samples = mug.layer_samples(MUG_SAMPLE_CELL, COMPLETED_LAYER);
-        MugModel::Completed { mug, samples }
+        MugModel::Completed {
+            mug: Box::new(mug),
+            samples,
+        }
     }
 
     /// Volume each sample stands for (m³).

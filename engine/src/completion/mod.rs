@@ -49,6 +49,7 @@ use std::collections::HashMap;
 
 use crate::geometry::{Pose, Real, Vec3};
 
+mod interior;
 mod loop_fit;
 mod param_loop;
 pub(crate) mod refit;
@@ -290,6 +291,9 @@ pub struct CompletedMug {
     handle: Option<HandleSlab>,
     lo: Vec3,
     hi: Vec3,
+    /// Cells of the model's box that may hold an interior point: the first
+    /// question of [`Self::deeper_than_local`] (built last, from the rest).
+    interior: interior::InteriorCells,
     /// Points kept after outlier rejection, and how many were handle points.
     pub kept: usize,
     pub handle_points: usize,
@@ -584,7 +588,7 @@ impl CompletedMug {
                 h.z0 + h.nz as Real * CELL,
             ));
         }
-        Some(CompletedMug {
+        let mut mug = CompletedMug {
             to_local: axis.inverse(),
             radius,
             height: rim + margin,
@@ -592,9 +596,12 @@ impl CompletedMug {
             handle,
             lo,
             hi,
+            interior: interior::InteriorCells::none(),
             kept: pts.len(),
             handle_points: handle_pts.len(),
-        })
+        };
+        mug.interior = interior::InteriorCells::new(&mug);
+        Some(mug)
     }
 
     fn handle_slab(
@@ -826,8 +833,15 @@ impl CompletedMug {
     /// `depth_local(p) > tol` for `tol ≥ 0` (GDC's overlap test), the body
     /// and the handle tried in turn and their cheap bounds first: the same
     /// answer (tested), a square root less for most points.
+    #[inline]
     pub fn deeper_than_local(&self, p: Vec3, tol: Real) -> bool {
         debug_assert!(tol >= 0.0, "deeper_than_local needs tol ≥ 0, got {tol}");
+        // A cleared cell holds no point deeper than 0 ≤ tol.
+        self.interior.may_hold(p) && self.deeper_than_local_exactly(p, tol)
+    }
+
+    /// [`Self::deeper_than_local`] without the grid.
+    fn deeper_than_local_exactly(&self, p: Vec3, tol: Real) -> bool {
         if p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
             return false;
         }
