@@ -32,6 +32,9 @@ use crate::scene::{Mug, Rack};
 use crate::schedule::ScheduleError;
 use crate::schedule::hybrid::TranslationRenoise;
 
+mod rotated;
+pub use rotated::RotatedRack;
+
 /// GDC settings: the daemon's `[gdc]` table deserialises into this directly
 /// (missing keys take the defaults, unknown keys are an error).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -213,7 +216,25 @@ impl MugModel {
             MugModel::Known { solid, .. } => {
                 solid.overlapping_pair(p, &rack.solid, &Pose::IDENTITY, tol, hint)
             }
-            MugModel::Completed { mug, .. } => Self::completed_overlap(mug, p, rack, tol, hint),
+            MugModel::Completed { mug, .. } => Self::completed_overlap(mug, p, rack, tol, hint, None),
+        }
+    }
+
+    /// [`MugModel::overlap_witness`] for one of a candidate's proposals,
+    /// which all share the candidate's rotation: the completed model keeps
+    /// the rack samples it turns into its frame in `turned` for the next
+    /// proposal (the same answers, bit for bit: see [`RotatedRack`]).
+    pub fn proposal_overlap_witness(
+        &self,
+        p: &Pose,
+        rack: &Rack,
+        tol: Real,
+        hint: usize,
+        turned: &mut RotatedRack<'_>,
+    ) -> Option<usize> {
+        match self {
+            MugModel::Known { .. } => self.overlap_witness(p, rack, tol, hint),
+            MugModel::Completed { mug, .. } => Self::completed_overlap(mug, p, rack, tol, hint, Some(turned)),
         }
     }
 
@@ -229,12 +250,19 @@ impl MugModel {
         rack: &Rack,
         tol: Real,
         first: usize,
+        mut turned: Option<&mut RotatedRack<'_>>,
     ) -> Option<usize> {
         let n = rack.surface.len();
         if tol < 0.0 {
             return Some(first.min(n.saturating_sub(1)));
         }
         let to_mug = compose(&mug.to_local(), &p.inverse());
+        // Samples turned for another rack cannot serve this one.
+        let mut turned = turned.take().filter(|t| t.is_of(rack));
+        if let Some(t) = turned.as_deref_mut() {
+            t.turn_by(to_mug.rotation);
+        }
+        let shift = to_mug.translation;
         // Only chunks with a sample inside the model's box can hold one
         // deeper than `tol` (≥ 0): the rack's chunk grid marks those near the
         // box in the rack frame (its rotated corners' bounds); the rest are
@@ -251,11 +279,20 @@ impl MugModel {
                     return false;
                 }
                 let chunk = &rack.surface[c];
-                mug.may_be_deeper(to_mug.transform_point(chunk.centre), chunk.radius, tol)
-                    && chunk
-                        .points
-                        .iter()
-                        .any(|s| mug.deeper_than_local(to_mug.transform_point(*s), tol))
+                match turned.as_deref_mut() {
+                    None => {
+                        mug.may_be_deeper(to_mug.transform_point(chunk.centre), chunk.radius, tol)
+                            && chunk
+                                .points
+                                .iter()
+                                .any(|s| mug.deeper_than_local(to_mug.transform_point(*s), tol))
+                    }
+                    // `rotation * s + translation`, the rotation's part kept.
+                    Some(t) => {
+                        mug.may_be_deeper(t.centre(c) + shift, chunk.radius, tol)
+                            && t.points(c).iter().any(|&q| mug.deeper_than_local(q + shift, tol))
+                    }
+                }
             })
         })
     }
@@ -347,11 +384,24 @@ pub fn correct(
     rng: &mut ChaCha8Rng,
     deadline: Option<Instant>,
 ) -> Result<(Pose, bool, usize), GdcError> {
-    let Some(hint) = model.overlap_witness(predicted, rack, params.tolerance, 0) else {
+    // Every proposal keeps the prediction's rotation: the rack samples it
+    // turns into the mug's frame serve them all.
+    let mut turned = RotatedRack::new(rack);
+    let Some(hint) = model.proposal_overlap_witness(predicted, rack, params.tolerance, 0, &mut turned) else {
         return Ok((*predicted, false, 0));
     };
     if params.proposals <= 1 {
-        return correct_single(model, predicted, hint, rack, params, renoise, rng, deadline);
+        return correct_single(
+            model,
+            predicted,
+            hint,
+            rack,
+            params,
+            renoise,
+            rng,
+            deadline,
+            &mut turned,
+        );
     }
     let mut current = *predicted;
     for it in 1..=params.max_iters {
@@ -405,6 +455,7 @@ fn correct_single(
     renoise: &TranslationRenoise,
     rng: &mut ChaCha8Rng,
     deadline: Option<Instant>,
+    turned: &mut RotatedRack<'_>,
 ) -> Result<(Pose, bool, usize), GdcError> {
     let proposals: Vec<Result<Pose, ScheduleError>> = (0..params.max_iters)
         .map(|_| renoise.renoise_pose(predicted, params.t_c, rng))
@@ -427,7 +478,11 @@ fn correct_single(
         };
         let chunk = &proposals[start..(start + width).min(proposals.len())];
         let first = match chunk {
-            [one] => match witness(one, hint) {
+            [one] => match one
+                .as_ref()
+                .ok()
+                .and_then(|q| model.proposal_overlap_witness(q, rack, params.tolerance, hint, turned))
+            {
                 Some(w) => {
                     hint = w;
                     None
@@ -867,7 +922,7 @@ mod tests {
                 if stop < Real::INFINITY {
                     // The overlap test, started at any chunk, answers as the depth does.
                     let first = rng.random_range(0..rack.surface.len());
-                    let witness = MugModel::completed_overlap(&m, &p, &rack, stop, first);
+                    let witness = MugModel::completed_overlap(&m, &p, &rack, stop, first, None);
                     assert_eq!(witness.is_some(), want > stop, "pose {n} from chunk {first}");
                 }
                 if want > 0.0005 {
@@ -959,6 +1014,58 @@ mod tests {
         assert!(
             overlapping > 500 && free > 500,
             "overlapping {overlapping}, free {free}"
+        );
+    }
+
+    /// The overlap test over samples turned once per rotation finds what the
+    /// test that turns every sample anew finds — the same witness chunk, so
+    /// the same answer — over candidates turned every way, their proposals
+    /// tested in turn through one `RotatedRack` (each new rotation drops what
+    /// the last one turned), and with a rack it was not made for.
+    #[test]
+    fn samples_turned_once_answer_as_samples_turned_anew() {
+        use rand::RngExt;
+        let (mug, rack) = fixture();
+        let other = Rack::generate(&standard_racks()[0]).unwrap();
+        let cloud = mug.sample_cloud(1500, &mut ChaCha8Rng::seed_from_u64(6));
+        let model = MugModel::completed(&cloud, 0.001).unwrap();
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let renoise = TranslationRenoise::new(TranslationRenoise::DEFAULT_BETA_START).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(19);
+        let mut turned = RotatedRack::new(&rack);
+        let (mut overlapping, mut free) = (0, 0);
+        for n in 0..200 {
+            let tilt = match n % 4 {
+                0 => Rot::IDENTITY,
+                3 => crate::geometry::random_rotation(&mut rng),
+                _ => Rot::from_scaled_axis(Vec3::new(rng.random(), rng.random(), rng.random()) * 0.4),
+            };
+            let shift = Vec3::new(
+                rng.random_range(-0.01..0.01),
+                rng.random_range(-0.01..0.01),
+                rng.random_range(-0.01..0.03),
+            );
+            let candidate = pose(hung.rotation * tilt, hung.translation + shift);
+            let mut hint = 0;
+            for _ in 0..12 {
+                let q = renoise.renoise_pose(&candidate, 1, &mut rng).unwrap();
+                let want = model.overlap_witness(&q, &rack, 0.0005, hint);
+                let got = model.proposal_overlap_witness(&q, &rack, 0.0005, hint, &mut turned);
+                assert_eq!(got, want, "candidate {n}");
+                let elsewhere = model.proposal_overlap_witness(&q, &other, 0.0005, hint, &mut turned);
+                assert_eq!(elsewhere, model.overlap_witness(&q, &other, 0.0005, hint));
+                match want {
+                    Some(w) => {
+                        hint = w;
+                        overlapping += 1;
+                    }
+                    None => free += 1,
+                }
+            }
+        }
+        assert!(
+            overlapping > 300 && free > 300,
+            "{overlapping} overlapping, {free} free"
         );
     }
 
