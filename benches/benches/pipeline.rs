@@ -70,9 +70,19 @@ fn bench(c: &mut Criterion) {
         .map(|(p, _)| p)
         .collect();
     let completed = MugModel::completed(&view, 0.0).unwrap();
+    // The same view at a 16 384-point camera (#15 asks for both sizes).
+    let dense: Vec<Vec3> = mug
+        .rays
+        .view(eye, 16_384, &mut rng)
+        .unwrap()
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect();
+    let completed_dense = MugModel::completed(&dense, 0.0).unwrap();
     for (name, model) in [
         ("known mesh", &model),
         ("unknown, completed from one view", &completed),
+        ("unknown, completed from one 16 384-point view", &completed_dense),
     ] {
         let mut g = c.benchmark_group(format!("gdc, {name}"));
         g.bench_function("1 free candidate (overlap test + C_GDC)", |b| {

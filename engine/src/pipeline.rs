@@ -111,14 +111,19 @@ pub struct Candidate {
     pub hook: usize,
 }
 
-/// Microseconds per stage.
+/// Microseconds per stage (wall time).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Timings {
+    /// Validation (and an unknown mug's completion) of all queries of the
+    /// call, which run side by side: the same for each of them.
     pub validate_us: u64,
+    /// Encoding all queries of the call (side by side): the same for each.
     pub encode_us: u64,
     /// The batched diffusion, shared by all queries of the call.
     pub diffusion_us: u64,
+    /// This query's own GDC (its batch mates' may run beside it).
     pub gdc_us: u64,
+    /// From the call's start to this query's answer.
     pub total_us: u64,
 }
 

@@ -439,18 +439,12 @@ fn plot(rows: &[Row], path: &Path) {
 /// CPU used by process `pid` over `window` (percent of one core), from
 /// `/proc/<pid>/stat` (utime + stime, in clock ticks of 1/100 s on Linux).
 fn idle_cpu_percent(pid: u32, window: Duration) -> f64 {
-    let ticks = || -> f64 {
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-        // Fields after the command name, which is parenthesised and may hold spaces.
-        let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-        let f: Vec<&str> = rest.split_whitespace().collect();
-        let num = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
-        num(11) + num(12)
-    };
+    let pid = pid.to_string();
+    let ticks = || lhgd_benches::cpu_seconds(&pid);
     let (t0, c0) = (Instant::now(), ticks());
     std::thread::sleep(window);
     let (c1, dt) = (ticks(), t0.elapsed().as_secs_f64());
-    (c1 - c0) / 100.0 / dt * 100.0
+    (c1 - c0) / dt * 100.0
 }
 
 /// Points of the large-cloud rows (smaller under `--quick`).

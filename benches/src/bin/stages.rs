@@ -107,34 +107,46 @@ fn throughput(p: &Pipeline, a: &Args) {
     let queries: Vec<_> = (0..a.requests)
         .map(|i| in_process(query("mix", 2000 + (i % 64) as u64, a.points, a.k)))
         .collect();
-    let mut rates: Vec<(usize, Vec<f64>)> = a.batches.iter().map(|&b| (b, Vec::new())).collect();
+    let mut rates: Vec<(usize, Vec<f64>, Vec<f64>)> =
+        a.batches.iter().map(|&b| (b, Vec::new(), Vec::new())).collect();
     for _round in 0..2 {
-        for (b, r) in &mut rates {
-            let t = Instant::now();
+        for (b, r, busy) in &mut rates {
+            let (t, cpu) = (Instant::now(), lhgd_benches::cpu_seconds("self"));
             for chunk in queries.chunks((*b).max(1)) {
                 for (i, ans) in p.plan(chunk).into_iter().enumerate() {
                     ans.unwrap_or_else(|e| panic!("a request of a batch of {b} failed ({i}): {e}"));
                 }
             }
-            r.push(queries.len() as f64 / t.elapsed().as_secs_f64());
+            let wall = t.elapsed().as_secs_f64();
+            r.push(queries.len() as f64 / wall);
+            busy.push((lhgd_benches::cpu_seconds("self") - cpu) / wall);
         }
     }
-    println!("\n| queries per plan call | requests | req/s (two rounds) | vs 1 per call |");
-    println!("|---:|---:|---:|---:|");
+    println!("\n| queries per plan call | requests | req/s (two rounds) | vs 1 per call | cores busy |");
+    println!("|---:|---:|---:|---:|---:|");
     let base = rates
         .iter()
-        .find(|(b, _)| *b == 1)
-        .map(|(_, r)| r.iter().sum::<f64>() / r.len() as f64);
-    for (b, r) in &rates {
+        .find(|(b, _, _)| *b == 1)
+        .map(|(_, r, _)| r.iter().sum::<f64>() / r.len() as f64);
+    for (b, r, busy) in &rates {
         let mean = r.iter().sum::<f64>() / r.len() as f64;
         let ratio = base.map_or("–".to_string(), |x| format!("{:.2}×", mean / x));
-        println!(
-            "| {b} | {} | {} | {ratio} |",
-            queries.len(),
-            r.iter()
-                .map(|x| format!("{x:.1}"))
+        let join = |v: &[f64], digits: usize| {
+            v.iter()
+                .map(|x| format!("{x:.digits$}"))
                 .collect::<Vec<_>>()
                 .join(" / ")
+        };
+        println!(
+            "| {b} | {} | {} | {ratio} | {} |",
+            queries.len(),
+            join(r, 1),
+            join(busy, 2)
         );
     }
+    println!(
+        "\nCores busy: this process's CPU time (user + system, /proc/self/stat) over the wall time; \
+         {} cores here, so a batch size can gain at most cores ÷ busy over serving one at a time.",
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
 }
