@@ -62,22 +62,10 @@ fn bench(c: &mut Criterion) {
     // The same mug unknown: completed from one camera view of it.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let eye = lhgd_engine::scene::sensor::random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
-    let view: Vec<Vec3> = mug
-        .rays
-        .view(eye, 1024, &mut rng)
-        .unwrap()
-        .into_iter()
-        .map(|(p, _)| p)
-        .collect();
+    let view = mug.rays.view_points(eye, 1024, &mut rng).unwrap();
     let completed = MugModel::completed(&view, 0.0).unwrap();
     // The same view at a 16 384-point camera (#15 asks for both sizes).
-    let dense: Vec<Vec3> = mug
-        .rays
-        .view(eye, 16_384, &mut rng)
-        .unwrap()
-        .into_iter()
-        .map(|(p, _)| p)
-        .collect();
+    let dense = mug.rays.view_points(eye, 16_384, &mut rng).unwrap();
     let completed_dense = MugModel::completed(&dense, 0.0).unwrap();
     for (name, model) in [
         ("known mesh", &model),

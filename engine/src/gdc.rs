@@ -877,13 +877,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(21);
         let whole = mug.sample_cloud(1500, &mut rng);
         let eye = crate::scene::sensor::random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
-        let view: Vec<Vec3> = mug
-            .rays
-            .view(eye, 1024, &mut rng)
-            .unwrap()
-            .into_iter()
-            .map(|(p, _)| p)
-            .collect();
+        let view = mug.rays.view_points(eye, 1024, &mut rng).unwrap();
         let hung: Vec<Pose> = (0..rack.hooks.len())
             .flat_map(|h| {
                 [HangSide::Left, HangSide::Right].map(|side| hang_pose(&mug, &rack, h, side, 0.6).unwrap())

@@ -24,12 +24,7 @@ fn random_cloud(
     );
     let local: Vec<Vec3> = if single_view {
         let eye = random_eye(mug.rays.centre(), (0.4, 1.0), rng);
-        mug.rays
-            .view(eye, 1024, rng)
-            .unwrap()
-            .into_iter()
-            .map(|(p, _)| p)
-            .collect()
+        mug.rays.view_points(eye, 1024, rng).unwrap()
     } else {
         mug.sample_cloud(1024, rng)
     };

@@ -472,21 +472,20 @@ fn run_batching(dir: &Path, requests: usize, warmup: usize, quick: bool) -> (Vec
     }
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
+    rows.extend(batching_off(dir, clients, &mix, k));
+    (rows, (ready_s, idle))
+}
+
+/// The rows of a daemon with batching off (`max_batch = 1`), one per client count.
+fn batching_off(dir: &Path, clients: &[usize], load: &Load, k: usize) -> Vec<Row> {
     let mut d = start_daemon(dir, "e2e-nobatch", &[("max_batch = 8", "max_batch = 1")], &[]);
-    for &c in clients {
-        rows.push(run_workers(
-            "iceoryx2, batching off",
-            "iox",
-            &d.service,
-            c,
-            &mix,
-            1024,
-            k,
-        ));
-    }
+    let rows = clients
+        .iter()
+        .map(|&c| run_workers("iceoryx2, batching off", "iox", &d.service, c, load, 1024, k))
+        .collect();
     d.signal("TERM");
     d.wait_exit(Duration::from_secs(60));
-    (rows, (ready_s, idle))
+    rows
 }
 
 /// One run of every configuration.
@@ -563,20 +562,7 @@ fn run_once(
     d.wait_exit(Duration::from_secs(60));
 
     eprintln!("iceoryx2 daemon, batching off …");
-    let mut d = start_daemon(dir, "e2e-nobatch", &[("max_batch = 8", "max_batch = 1")], &[]);
-    for &c in &clients[1..] {
-        rows.push(run_workers(
-            "iceoryx2, batching off",
-            "iox",
-            &d.service,
-            c,
-            &mix,
-            1024,
-            k_main,
-        ));
-    }
-    d.signal("TERM");
-    d.wait_exit(Duration::from_secs(60));
+    rows.extend(batching_off(dir, &clients[1..], &mix, k_main));
 
     // The fast mode (`diffusion.steps`, never the default): the same
     // requests with the reverse diffusion respaced to fewer steps.

@@ -227,13 +227,7 @@ mod tests {
             let whole = mug.sample_cloud(1500, &mut rng);
             out.push(CompletedMug::from_cloud(&whole, 0.001).unwrap());
             let eye = crate::scene::sensor::random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
-            let view: Vec<Vec3> = mug
-                .rays
-                .view(eye, 1024, &mut rng)
-                .unwrap()
-                .into_iter()
-                .map(|(p, _)| p)
-                .collect();
+            let view = mug.rays.view_points(eye, 1024, &mut rng).unwrap();
             out.push(CompletedMug::from_cloud(&view, 0.0).unwrap());
         }
         assert!(out.iter().filter(|m| m.has_handle()).count() >= 6);

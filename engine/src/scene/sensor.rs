@@ -85,6 +85,17 @@ impl RayMesh {
             .cast_local_ray(&Ray::new(origin, dir), Real::MAX, false)
     }
 
+    /// [`Self::view`]'s points without their rays: what a noise-free camera
+    /// at `eye` reports.
+    pub fn view_points<R: Rng + ?Sized>(
+        &self,
+        eye: Vec3,
+        n: usize,
+        rng: &mut R,
+    ) -> Result<Vec<Vec3>, ViewError> {
+        Ok(self.view(eye, n, rng)?.into_iter().map(|(p, _)| p).collect())
+    }
+
     /// `n` points seen by a camera at `eye` (mesh frame) looking at the centre,
     /// noise-free, each with the unit direction of its ray. The grid is refined
     /// until at least `n` rays hit, then `n` hits are drawn without replacement,
