@@ -250,7 +250,7 @@ impl MugModel {
         rack: &Rack,
         tol: Real,
         first: usize,
-        mut turned: Option<&mut RotatedRack<'_>>,
+        turned: Option<&mut RotatedRack<'_>>,
     ) -> Option<usize> {
         let n = rack.surface.len();
         if tol < 0.0 {
@@ -258,7 +258,7 @@ impl MugModel {
         }
         let to_mug = compose(&mug.to_local(), &p.inverse());
         // Samples turned for another rack cannot serve this one.
-        let mut turned = turned.take().filter(|t| t.is_of(rack));
+        let mut turned = turned.filter(|t| t.is_of(rack));
         if let Some(t) = turned.as_deref_mut() {
             t.turn_by(to_mug.rotation);
         }

@@ -17,7 +17,7 @@
 //! of the slice radius and of the distances — never clears a cell that holds
 //! an interior point (tested on points at the surface).
 
-use super::{BIN, BOUND_SLACK, CELL, CompletedMug, HandleSlab};
+use super::{BOUND_SLACK, CELL, CompletedMug, HandleSlab};
 use crate::geometry::{Real, Vec3};
 
 /// Edge of a grid cell (m): fine enough that a sample a few millimetres
@@ -72,12 +72,7 @@ impl InteriorCells {
         let widest: Vec<Option<Real>> = (0..dims[2])
             .map(|k| {
                 let (z0, z1) = span(origin.z, k);
-                (z1 + mug.margin > floor && mug.height - z0 > floor).then(|| {
-                    let bin = |z: Real| ((z.max(0.0) / BIN) as usize).min(mug.radius.len() - 1);
-                    mug.radius[bin(z0)..=bin(z1)]
-                        .iter()
-                        .fold(Real::NEG_INFINITY, |a, &b| a.max(b))
-                })
+                (z1 + mug.margin > floor && mug.height - z0 > floor).then(|| mug.widest_between(z0, z1))
             })
             .collect();
         // Per xy column: the distance from the axis to its rectangle.
@@ -97,13 +92,14 @@ impl InteriorCells {
         let mut bits = vec![0u64; (dims[0] * dims[1] * dims[2]).div_ceil(64)];
         for (k, widest) in widest.iter().enumerate() {
             for j in 0..dims[1] {
-                let slab = handle.as_ref().is_some_and(|h| h.slab[j]);
+                // This row's footprint bounds, where the row meets the slab.
+                let tube_row = handle
+                    .as_ref()
+                    .filter(|h| h.slab[j])
+                    .map(|h| &h.footprint[k * dims[0]..(k + 1) * dims[0]]);
                 for i in 0..dims[0] {
                     let body = widest.is_some_and(|w| w - nearest[j * dims[0] + i] > floor);
-                    let tube = slab
-                        && handle
-                            .as_ref()
-                            .is_some_and(|h| h.footprint[k * dims[0] + i] > floor);
+                    let tube = tube_row.is_some_and(|f| f[i] > floor);
                     if body || tube {
                         let idx = (k * dims[1] + j) * dims[0] + i;
                         bits[idx / 64] |= 1 << (idx % 64);
@@ -212,6 +208,7 @@ impl HandleBounds {
 
 #[cfg(test)]
 mod tests {
+    use super::super::BIN;
     use super::*;
     use crate::scene::library::generate_mug;
     use crate::scene::mug::MugSplit;

@@ -815,19 +815,25 @@ impl CompletedMug {
         }
         let floor = above - BOUND_SLACK;
         let (z_lo, z_hi) = (c.z - r, c.z + r);
-        if z_hi + self.margin >= 0.0 && z_lo <= self.height {
-            let bin = |z: Real| ((z.max(0.0) / BIN) as usize).min(self.radius.len() - 1);
-            let widest = self.radius[bin(z_lo)..=bin(z_hi)]
-                .iter()
-                .fold(Real::NEG_INFINITY, |a, &b| a.max(b));
-            if widest - (c.x.hypot(c.y) - r) > floor {
-                return true;
-            }
+        if z_hi + self.margin >= 0.0
+            && z_lo <= self.height
+            && self.widest_between(z_lo, z_hi) - (c.x.hypot(c.y) - r) > floor
+        {
+            return true;
         }
         self.handle.as_ref().is_some_and(|h| {
             h.half_width - (h.height_of(c).abs() - r) > floor
                 && h.max_depth_in((c.x - r, c.x + r), (c.z - r, c.z + r)) > floor
         })
+    }
+
+    /// The widest body slice a point with height in `[z_lo, z_hi]` can lie
+    /// in (the slices `depth_local` reads for those heights).
+    fn widest_between(&self, z_lo: Real, z_hi: Real) -> Real {
+        let bin = |z: Real| ((z.max(0.0) / BIN) as usize).min(self.radius.len() - 1);
+        self.radius[bin(z_lo)..=bin(z_hi)]
+            .iter()
+            .fold(Real::NEG_INFINITY, |a, &b| a.max(b))
     }
 
     /// `depth_local(p) > tol` for `tol ≥ 0` (GDC's overlap test), the body

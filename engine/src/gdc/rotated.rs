@@ -19,9 +19,8 @@ const NOT_TURNED: u32 = u32::MAX;
 /// The turned centres and samples of one rack's chunks, for one rotation.
 pub struct RotatedRack<'r> {
     rack: &'r Rack,
-    /// The rotation they are turned by, and its bits (`None` before the first use).
-    rotation: Rot,
-    bits: Option<[u32; 4]>,
+    /// The rotation they are turned by (`None` before the first use).
+    rotation: Option<Rot>,
     /// Bit per chunk: is its centre turned?
     has_centre: Vec<u64>,
     centres: Vec<Vec3>,
@@ -36,8 +35,7 @@ impl<'r> RotatedRack<'r> {
     pub fn new(rack: &'r Rack) -> RotatedRack<'r> {
         RotatedRack {
             rack,
-            rotation: Rot::IDENTITY,
-            bits: None,
+            rotation: None,
             has_centre: Vec::new(),
             centres: Vec::new(),
             start: Vec::new(),
@@ -52,11 +50,12 @@ impl<'r> RotatedRack<'r> {
 
     /// Use `rotation` from now on: what was turned by another one is dropped.
     pub fn turn_by(&mut self, rotation: Rot) {
-        let bits = rotation.to_array().map(f32::to_bits);
-        if self.bits != Some(bits) {
+        // Bit for bit: a rotation equal as a number but not in its bits
+        // (−0 against 0) turns samples into other bits.
+        let bits = |r: Rot| r.to_array().map(f32::to_bits);
+        if self.rotation.map(bits) != Some(bits(rotation)) {
             let n = self.rack.surface.len();
-            self.bits = Some(bits);
-            self.rotation = rotation;
+            self.rotation = Some(rotation);
             self.has_centre.clear();
             self.has_centre.resize(n.div_ceil(64), 0);
             self.centres.resize(n, Vec3::ZERO);
@@ -66,11 +65,16 @@ impl<'r> RotatedRack<'r> {
         }
     }
 
+    /// The rotation of [`Self::turn_by`] (a use before it is a bug).
+    fn turning(&self) -> Rot {
+        self.rotation.expect("RotatedRack used before turn_by")
+    }
+
     /// Chunk `c`'s centre turned by the rotation of [`Self::turn_by`].
     #[inline]
     pub fn centre(&mut self, c: usize) -> Vec3 {
         if self.has_centre[c / 64] >> (c % 64) & 1 == 0 {
-            self.centres[c] = self.rotation * self.rack.surface[c].centre;
+            self.centres[c] = self.turning() * self.rack.surface[c].centre;
             self.has_centre[c / 64] |= 1 << (c % 64);
         }
         self.centres[c]
@@ -82,7 +86,7 @@ impl<'r> RotatedRack<'r> {
         let chunk = &self.rack.surface[c].points;
         if self.start[c] == NOT_TURNED {
             self.start[c] = self.points.len() as u32;
-            let q = self.rotation;
+            let q = self.turning();
             self.points.extend(chunk.iter().map(|&s| q * s));
         }
         let s = self.start[c] as usize;
