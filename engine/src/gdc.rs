@@ -199,6 +199,27 @@ impl MugModel {
         }
     }
 
+    /// Whether the mug at `p` (rack frame) hangs threaded on one of the
+    /// rack's hooks, as far as the model can tell: a completed mug's hook
+    /// centrelines against its handle's opening
+    /// ([`CompletedMug::threaded_by`]); `None` for a known mug (its exact
+    /// solid makes C_GDC tell it already) and for a completed one without a
+    /// closed opening.
+    pub fn threaded(&self, p: &Pose, rack: &Rack) -> Option<bool> {
+        let MugModel::Completed { mug, .. } = self else {
+            return None;
+        };
+        let mut any = None;
+        for h in &rack.hooks {
+            let t = mug.threaded_by(h.centreline.iter().map(|&c| p.inverse_transform_point(c)))?;
+            if t {
+                return Some(true);
+            }
+            any = Some(false);
+        }
+        any
+    }
+
     /// Does the mug at `p` overlap the rack beyond `tol`? (Stops early.)
     pub fn overlaps(&self, p: &Pose, rack: &Rack, tol: Real) -> bool {
         self.overlap_witness(p, rack, tol, 0).is_some()
@@ -314,6 +335,9 @@ pub struct Scored {
     /// Correction iterations used (0 when the prediction was already free).
     pub iterations: usize,
     pub c_gdc: Real,
+    /// Whether it threads a hook through the model's handle
+    /// ([`MugModel::threaded`]; `None` when the model cannot tell).
+    pub threaded: Option<bool>,
 }
 
 /// C_GDC of the mug at `p` (rack frame): the largest fraction of the rack's
@@ -390,6 +414,18 @@ pub fn correct(
     let Some(hint) = model.proposal_overlap_witness(predicted, rack, params.tolerance, 0, &mut turned) else {
         return Ok((*predicted, false, 0));
     };
+    // A prediction the model sees threaded keeps its hook through the handle:
+    // a free proposal that leaves it is a fallback, not an answer (see
+    // [`Correction`]).
+    let keep_threaded = model.threaded(predicted, rack) == Some(true);
+    let threaded_enough = |q: &Pose| !keep_threaded || model.threaded(q, rack) == Some(true);
+    // Where no proposal is free and threaded, the completed model's growth
+    // (its margin for sensor noise) may be what closes the opening: a second
+    // pass asks the model as fitted, without it.
+    let relax = match model {
+        MugModel::Completed { mug, .. } if keep_threaded => Some(mug.margin()),
+        _ => None,
+    };
     if params.proposals <= 1 {
         return correct_single(
             model,
@@ -401,9 +437,12 @@ pub fn correct(
             rng,
             deadline,
             &mut turned,
+            &threaded_enough,
+            relax,
         );
     }
     let mut current = *predicted;
+    let mut fallback = None;
     for it in 1..=params.max_iters {
         if deadline.is_some_and(|d| Instant::now() >= d) {
             return Err(GdcError::DeadlineExceeded);
@@ -421,10 +460,16 @@ pub fn correct(
             .overlap_witness(&current, rack, params.tolerance, hint)
             .is_none()
         {
-            return Ok((current, false, it));
+            if threaded_enough(&current) {
+                return Ok((current, false, it));
+            }
+            fallback.get_or_insert((current, it));
         }
     }
-    Ok((current, true, params.max_iters))
+    Ok(match fallback {
+        Some((p, it)) => (p, false, it),
+        None => (current, true, params.max_iters),
+    })
 }
 
 /// Proposals tested side by side when one proposal per iteration is drawn,
@@ -437,35 +482,114 @@ const PROPOSAL_CHUNK: usize = 8;
 /// the stuck tail, when the other candidates are done and a core is idle.
 const SEQUENTIAL_ITERATIONS: usize = 16;
 
+/// What one proposal of a correction is.
+///
+/// GDC (the paper) stops at the first proposal free of the rack. A
+/// completed mug's opening is a little smaller than the real one, so near
+/// the handle the first free proposal is often one that re-noising moved
+/// off the hook: free, and useless. When the model sees the prediction
+/// threaded ([`MugModel::threaded`]), the correction stops at the first
+/// free proposal still threaded, and answers the first free one only when
+/// none of its iterations is (`rank` then puts it after threaded ones).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Correction {
+    Overlaps,
+    /// Free of the rack, but off the hook the prediction was on.
+    FreeOffHook,
+    Accepted,
+}
+
 /// [`correct`] with one proposal per iteration (the paper's GDC). Every
 /// iteration re-noises the prediction, never the previous proposal, so the
 /// proposals are drawn up front in the sequential order, tested one by one
 /// for the first [`SEQUENTIAL_ITERATIONS`], then in parallel chunks: the first
-/// free one (in iteration order) wins, exactly the pose and iteration count
-/// the one-by-one loop finds. A candidate that stays stuck — the latency
-/// tail — then costs a chunk's wall time per `PROPOSAL_CHUNK` iterations
-/// instead of one iteration's.
+/// accepted one (in iteration order) wins, exactly the pose and iteration
+/// count the one-by-one loop finds. A candidate that stays stuck — the
+/// latency tail — then costs a chunk's wall time per `PROPOSAL_CHUNK`
+/// iterations instead of one iteration's.
 #[allow(clippy::too_many_arguments)]
 fn correct_single(
     model: &MugModel,
     predicted: &Pose,
-    mut hint: usize,
+    hint: usize,
     rack: &Rack,
     params: &GdcParams,
     renoise: &TranslationRenoise,
     rng: &mut ChaCha8Rng,
     deadline: Option<Instant>,
     turned: &mut RotatedRack<'_>,
+    threaded_enough: &(dyn Fn(&Pose) -> bool + Sync),
+    relax: Option<Real>,
 ) -> Result<(Pose, bool, usize), GdcError> {
     let proposals: Vec<Result<Pose, ScheduleError>> = (0..params.max_iters)
         .map(|_| renoise.renoise_pose(predicted, params.t_c, rng))
         .collect();
+    let (accepted, fallback) = scan_proposals(
+        model,
+        &proposals,
+        hint,
+        rack,
+        params.tolerance,
+        deadline,
+        turned,
+        threaded_enough,
+    )?;
+    if let Some(i) = accepted {
+        return Ok((proposals[i].clone()?, false, i + 1));
+    }
+    if let Some(margin) = relax.filter(|m| *m > 0.0) {
+        let (accepted, _) = scan_proposals(
+            model,
+            &proposals,
+            hint,
+            rack,
+            params.tolerance + margin,
+            deadline,
+            turned,
+            threaded_enough,
+        )?;
+        if let Some(i) = accepted {
+            return Ok((proposals[i].clone()?, false, params.max_iters + i + 1));
+        }
+    }
+    if let Some(i) = fallback {
+        return Ok((proposals[i].clone()?, false, i + 1));
+    }
+    let last = proposals.last().cloned().transpose()?.unwrap_or(*predicted);
+    Ok((last, true, params.max_iters))
+}
+
+/// The first proposal accepted at overlap tolerance `tol` (in iteration
+/// order), or none, and the first free one off the hook (see
+/// [`Correction`]).
+#[allow(clippy::too_many_arguments)]
+fn scan_proposals(
+    model: &MugModel,
+    proposals: &[Result<Pose, ScheduleError>],
+    mut hint: usize,
+    rack: &Rack,
+    tol: Real,
+    deadline: Option<Instant>,
+    turned: &mut RotatedRack<'_>,
+    threaded_enough: &(dyn Fn(&Pose) -> bool + Sync),
+) -> Result<(Option<usize>, Option<usize>), GdcError> {
+    let judge_free = |q: &Pose| {
+        if threaded_enough(q) {
+            Correction::Accepted
+        } else {
+            Correction::FreeOffHook
+        }
+    };
     // Where the proposal before overlapped (one by one), or the last such
     // place (in the parallel chunks): only how soon a test stops depends on it.
-    let witness = |q: &Result<Pose, ScheduleError>, hint: usize| match q {
-        Ok(q) => model.overlap_witness(q, rack, params.tolerance, hint),
-        Err(_) => None,
+    let judge = |q: &Result<Pose, ScheduleError>, hint: usize| match q {
+        Ok(q) => match model.overlap_witness(q, rack, tol, hint) {
+            Some(_) => Correction::Overlaps,
+            None => judge_free(q),
+        },
+        Err(_) => Correction::Accepted,
     };
+    let mut fallback: Option<usize> = None;
     let mut start = 0;
     while start < proposals.len() {
         if deadline.is_some_and(|d| Instant::now() >= d) {
@@ -477,27 +601,31 @@ fn correct_single(
             PROPOSAL_CHUNK
         };
         let chunk = &proposals[start..(start + width).min(proposals.len())];
-        let first = match chunk {
-            [one] => match one
-                .as_ref()
-                .ok()
-                .and_then(|q| model.proposal_overlap_witness(q, rack, params.tolerance, hint, turned))
-            {
-                Some(w) => {
-                    hint = w;
-                    None
-                }
-                None => Some(0),
-            },
-            _ => chunk.par_iter().position_first(|q| witness(q, hint).is_none()),
+        let verdicts: Vec<Correction> = match chunk {
+            [one] => vec![match one.as_ref() {
+                Ok(q) => match model.proposal_overlap_witness(q, rack, tol, hint, turned) {
+                    Some(w) => {
+                        hint = w;
+                        Correction::Overlaps
+                    }
+                    None => judge_free(q),
+                },
+                Err(_) => Correction::Accepted,
+            }],
+            _ => chunk.par_iter().map(|q| judge(q, hint)).collect(),
         };
-        if let Some(i) = first {
-            return Ok((chunk[i].clone()?, false, start + i + 1));
+        if let Some(i) = verdicts.iter().position(|v| *v == Correction::Accepted) {
+            return Ok((Some(start + i), fallback));
+        }
+        if fallback.is_none() {
+            fallback = verdicts
+                .iter()
+                .position(|v| *v == Correction::FreeOffHook)
+                .map(|i| start + i);
         }
         start += chunk.len();
     }
-    let last = proposals.last().cloned().transpose()?.unwrap_or(*predicted);
-    Ok((last, true, params.max_iters))
+    Ok((None, fallback))
 }
 
 /// Correct, score and rank the candidates of one request, in parallel.
@@ -524,6 +652,7 @@ pub fn correct_and_rank(
                 overlap,
                 iterations,
                 c_gdc: c_gdc(model, &pose, rack, down, params),
+                threaded: model.threaded(&pose, rack),
             })
         })
         .collect::<Result<_, GdcError>>()?;
@@ -531,11 +660,17 @@ pub fn correct_and_rank(
     Ok(scored)
 }
 
-/// Non-overlapping first, then C_GDC descending, then original order.
+/// Non-overlapping first, then those the model says thread a hook through
+/// the handle ([`MugModel::threaded`]), then C_GDC descending, then original
+/// order. C_GDC alone cannot tell a completed mug pushed off its hook from
+/// one still on it: the model's opening is a little smaller than the real
+/// one, and a view that hides the handle models none (the
+/// `completion::opening` docs).
 pub fn rank(scored: &mut [Scored]) {
     scored.sort_by(|a, b| {
         a.overlap
             .cmp(&b.overlap)
+            .then((a.threaded != Some(true)).cmp(&(b.threaded != Some(true))))
             .then(b.c_gdc.total_cmp(&a.c_gdc))
             .then(a.index.cmp(&b.index))
     });
@@ -558,6 +693,7 @@ pub fn score_only(
             overlap: model.overlaps(p, rack, params.tolerance),
             iterations: 0,
             c_gdc: c_gdc(model, p, rack, down, params),
+            threaded: model.threaded(p, rack),
         })
         .collect();
     rank(&mut scored);
@@ -821,6 +957,29 @@ mod tests {
     }
 
     #[test]
+    fn ranking_puts_free_then_threaded_then_high_coverage_first() {
+        let at = |index: usize, overlap: bool, threaded: Option<bool>, c_gdc: Real| Scored {
+            index,
+            pose: Pose::IDENTITY,
+            overlap,
+            iterations: 0,
+            c_gdc,
+            threaded,
+        };
+        let mut s = vec![
+            at(0, false, Some(false), 0.5),
+            at(1, false, Some(true), 0.1),
+            at(2, true, Some(true), 0.9),
+            at(3, false, None, 0.3),
+            at(4, true, None, 0.95),
+        ];
+        rank(&mut s);
+        // Free before overlapping; among the free, threaded before the rest
+        // (which the model cannot tell apart from off the hook), then C_GDC.
+        assert_eq!(s.iter().map(|s| s.index).collect::<Vec<_>>(), [1, 0, 3, 2, 4]);
+    }
+
+    #[test]
     fn the_completed_model_sees_the_same_overlaps_as_the_mesh() {
         use rand::SeedableRng;
         let (mug, rack) = fixture();
@@ -1063,9 +1222,15 @@ mod tests {
         );
     }
 
-    /// The chunked parallel search returns what the one-by-one loop of the
-    /// paper returns: the same pose bits, the same iteration count, the same
-    /// stuck flag — on overlapping candidates of both mug models.
+    /// The chunked parallel search returns what the one-by-one loop returns
+    /// — the paper's, with a threaded prediction kept threaded (first the
+    /// free proposal still threaded, then one free of the model as fitted,
+    /// then the first free one): the same pose bits, the same iteration
+    /// count, the same stuck flag — on overlapping candidates of both mug
+    /// models, with the model's own threading test and with a stand-in that
+    /// calls half the proposals off the hook (the fixture's opening is wide:
+    /// its free proposals stay threaded, so only the stand-in reaches the
+    /// fallback and the relaxed pass).
     #[test]
     fn chunked_proposals_reproduce_the_sequential_loop() {
         use rand::RngExt;
@@ -1077,30 +1242,54 @@ mod tests {
             ..GdcParams::default()
         };
         let renoise = TranslationRenoise::new(params.beta_start).unwrap();
-        let sequential = |model: &MugModel, p: &Pose, rng: &mut ChaCha8Rng| -> (Pose, bool, usize) {
-            let mut current = *p;
-            for it in 1..=params.max_iters {
-                current = renoise.renoise_pose(p, params.t_c, rng).unwrap();
-                if !model.overlaps(&current, &rack, params.tolerance) {
-                    return (current, false, it);
-                }
+        let (tol, max) = (params.tolerance, params.max_iters);
+        let sequential = |model: &MugModel,
+                          p: &Pose,
+                          on_hook: &dyn Fn(&Pose) -> bool,
+                          relax: Option<Real>,
+                          rng: &mut ChaCha8Rng|
+         -> (Pose, bool, usize) {
+            let proposals: Vec<Pose> = (0..max)
+                .map(|_| renoise.renoise_pose(p, params.t_c, rng).unwrap())
+                .collect();
+            let free = |q: &Pose, tol: Real| !model.overlaps(q, &rack, tol);
+            if let Some(i) = proposals.iter().position(|q| free(q, tol) && on_hook(q)) {
+                return (proposals[i], false, i + 1);
             }
-            (current, true, params.max_iters)
+            if let Some(m) = relax
+                && let Some(i) = proposals.iter().position(|q| free(q, tol + m) && on_hook(q))
+            {
+                return (proposals[i], false, max + i + 1);
+            }
+            match proposals.iter().position(|q| free(q, tol)) {
+                Some(i) => (proposals[i], false, i + 1),
+                None => (proposals[max - 1], true, max),
+            }
         };
+        let bits = |p: &Pose| p.translation.to_array().map(f32::to_bits);
         let mut rng = ChaCha8Rng::seed_from_u64(8);
-        let (mut tested, mut stuck, mut late) = (0, 0, 0);
+        let (mut tested, mut stuck, mut late, mut threaded) = (0, 0, 0, 0);
+        let (mut relaxed, mut fell_back) = (0, 0);
         for model in [MugModel::known(&mug), MugModel::completed(&cloud, 0.001).unwrap()] {
+            let margin = match &model {
+                MugModel::Completed { mug, .. } => Some(mug.margin()),
+                MugModel::Known { .. } => None,
+            };
             for n in 0..60u64 {
                 let shift = Vec3::new(
                     rng.random_range(-0.004..0.004),
                     rng.random_range(-0.004..0.004),
-                    rng.random_range(0.0..0.03),
+                    rng.random_range(-0.012..0.03),
                 );
                 let p = compose(&pose(Rot::IDENTITY, shift), &hung);
                 if !model.overlaps(&p, &rack, params.tolerance) {
                     continue;
                 }
-                let want = sequential(&model, &p, &mut candidate_rng(n, 0));
+                // The model's threading test, through `correct`.
+                let keep = model.threaded(&p, &rack) == Some(true);
+                let on_hook = |q: &Pose| !keep || model.threaded(q, &rack) == Some(true);
+                let relax = margin.filter(|_| keep);
+                let want = sequential(&model, &p, &on_hook, relax, &mut candidate_rng(n, 0));
                 let got = correct(
                     &model,
                     &p,
@@ -1111,21 +1300,45 @@ mod tests {
                     None,
                 )
                 .unwrap();
-                assert_eq!(
-                    got.0.translation.to_array().map(f32::to_bits),
-                    want.0.translation.to_array().map(f32::to_bits)
-                );
+                assert_eq!(bits(&got.0), bits(&want.0));
                 assert_eq!((got.1, got.2), (want.1, want.2), "shift {shift:?}");
                 tested += 1;
+                threaded += keep as usize;
                 stuck += want.1 as usize;
                 late += (!want.1 && want.2 > SEQUENTIAL_ITERATIONS) as usize;
+                // A stand-in that keeps only proposals left of the prediction.
+                let left = |q: &Pose| q.translation.x < p.translation.x;
+                let want = sequential(&model, &p, &left, margin, &mut candidate_rng(n, 1));
+                let got = correct_single(
+                    &model,
+                    &p,
+                    0,
+                    &rack,
+                    &params,
+                    &renoise,
+                    &mut candidate_rng(n, 1),
+                    None,
+                    &mut RotatedRack::new(&rack),
+                    &left,
+                    margin,
+                )
+                .unwrap();
+                assert_eq!(bits(&got.0), bits(&want.0));
+                assert_eq!((got.1, got.2), (want.1, want.2), "shift {shift:?}, stand-in");
+                relaxed += (want.2 > max) as usize;
+                fell_back += (!want.1 && want.2 <= max && !left(&want.0)) as usize;
             }
         }
-        // Both paths ran: some candidates freed within the sequential head,
-        // some only in the parallel chunks or never.
+        // Every path ran: some candidates freed within the sequential head,
+        // some only in the parallel chunks or never; threaded ones; the
+        // relaxed pass and the fallback.
         assert!(
-            tested >= 40 && late >= 1 && stuck >= 1 && tested > late + stuck,
-            "{tested} overlapping, {late} freed in the chunks, {stuck} stuck"
+            tested >= 40 && late >= 1 && stuck >= 1 && tested > late + stuck && threaded >= 5,
+            "{tested} overlapping, {late} freed in the chunks, {stuck} stuck, {threaded} threaded"
+        );
+        assert!(
+            relaxed >= 1 && fell_back >= 1,
+            "{relaxed} relaxed, {fell_back} fell back"
         );
     }
 }

@@ -51,6 +51,7 @@ use crate::geometry::{Pose, Real, Vec3};
 
 mod interior;
 mod loop_fit;
+mod opening;
 mod param_loop;
 pub(crate) mod refit;
 
@@ -294,6 +295,8 @@ pub struct CompletedMug {
     /// Cells of the model's box that may hold an interior point: the first
     /// question of [`Self::deeper_than_local`] (built last, from the rest).
     interior: interior::InteriorCells,
+    /// The handle's enclosed opening, when its loop closes (built last).
+    opening: Option<opening::Opening>,
     /// Points kept after outlier rejection, and how many were handle points.
     pub kept: usize,
     pub handle_points: usize,
@@ -597,10 +600,12 @@ impl CompletedMug {
             lo,
             hi,
             interior: interior::InteriorCells::none(),
+            opening: None,
             kept: pts.len(),
             handle_points: handle_pts.len(),
         };
         mug.interior = interior::InteriorCells::new(&mug);
+        mug.opening = opening::Opening::of(&mug);
         Some(mug)
     }
 
@@ -790,6 +795,23 @@ impl CompletedMug {
     /// user when not: a view from behind the mug cannot be completed.
     pub fn handle_seen(&self) -> bool {
         self.handle.is_some() && self.handle_points >= HANDLE_SEEN_POINTS
+    }
+
+    /// How far the model is grown beyond the fitted surface (m): asking
+    /// depth > tol + margin asks the model as fitted.
+    pub fn margin(&self) -> Real {
+        self.margin
+    }
+
+    /// Whether a hook's centreline (points in the given mug frame) threads
+    /// the model's handle: crosses the loop's plane inside the opening the
+    /// handle and the body enclose an odd number of times. `None` when the
+    /// model has no closed opening to tell by (no handle seen, or a loop the
+    /// fit left open).
+    pub fn threaded_by(&self, centreline: impl IntoIterator<Item = Vec3>) -> Option<bool> {
+        let o = self.opening.as_ref()?;
+        let line = centreline.into_iter().map(|p| self.to_local.transform_point(p));
+        Some(o.crossings(line) % 2 == 1)
     }
 
     /// How deep a mug-frame point lies inside the completed mug (m, ≤ 0 outside).

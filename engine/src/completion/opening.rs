@@ -1,0 +1,235 @@
+//! The opening of the completed mug's handle: the part of the loop's plane
+//! that the handle and the body enclose, where a hook must cross it to hang
+//! the mug ([`CompletedMug::threaded_by`]).
+//!
+//! Why: GDC's ranking, C_GDC, scores how much of the rack the mug covers as
+//! it falls, not whether the hook passes through the handle. With an exact
+//! mesh the two agree; with a completed model whose opening is a little
+//! smaller than the real one (its margin, its fit), a candidate that GDC
+//! pushed off the hook to clear the model can score as high as one still
+//! threaded, and a hook under a thick rim scores higher than one through a
+//! handle the model did not see. The threading test lets the ranking prefer
+//! candidates that thread the model's own handle (`gdc::rank`).
+//!
+//! How: the handle's footprint grid, in the loop's plane y = y0, with a cell
+//! blocked where the model (handle or body, margin included) holds its
+//! centre; free cells reached from the grid's border by a 4-connected flood
+//! are outside, the other free cells are the opening. A loop the fit left
+//! open (a gap between the tube and the wall) encloses nothing, and then the
+//! model cannot say whether a hook threads it (`None`).
+
+use super::{CELL, CompletedMug};
+use crate::geometry::{Real, Vec3};
+
+/// The enclosed cells of the handle's plane.
+#[derive(Debug, Clone)]
+pub(crate) struct Opening {
+    x0: Real,
+    z0: Real,
+    nx: usize,
+    nz: usize,
+    y0: Real,
+    /// Row-major (`nx` a row): whether the cell is enclosed and free.
+    inside: Vec<bool>,
+}
+
+impl Opening {
+    /// The opening of `mug`'s handle, `None` when it has no handle or its
+    /// loop encloses no cell.
+    pub(crate) fn of(mug: &CompletedMug) -> Option<Opening> {
+        let h = mug.handle.as_ref()?;
+        let (x0, z0, nx, nz, y0) = (h.x0, h.z0, h.nx, h.nz, h.y0);
+        let free: Vec<bool> = (0..nz)
+            .flat_map(|k| (0..nx).map(move |i| (i, k)))
+            .map(|(i, k)| {
+                let p = Vec3::new(x0 + (i as Real + 0.5) * CELL, y0, z0 + (k as Real + 0.5) * CELL);
+                mug.depth_local(p) <= 0.0
+            })
+            .collect();
+        // Flood the outside from every free border cell.
+        let mut outside = vec![false; nx * nz];
+        let mut stack: Vec<usize> = (0..nx * nz)
+            .filter(|&c| {
+                let (i, k) = (c % nx, c / nx);
+                free[c] && (i == 0 || k == 0 || i + 1 == nx || k + 1 == nz)
+            })
+            .collect();
+        for &c in &stack {
+            outside[c] = true;
+        }
+        while let Some(c) = stack.pop() {
+            let (i, k) = (c % nx, c / nx);
+            let mut visit = |n: usize| {
+                if free[n] && !outside[n] {
+                    outside[n] = true;
+                    stack.push(n);
+                }
+            };
+            if i > 0 {
+                visit(c - 1);
+            }
+            if i + 1 < nx {
+                visit(c + 1);
+            }
+            if k > 0 {
+                visit(c - nx);
+            }
+            if k + 1 < nz {
+                visit(c + nx);
+            }
+        }
+        let inside: Vec<bool> = free.iter().zip(&outside).map(|(f, o)| *f && !o).collect();
+        inside.iter().any(|&b| b).then_some(Opening {
+            x0,
+            z0,
+            nx,
+            nz,
+            y0,
+            inside,
+        })
+    }
+
+    /// Whether the point `(x, z)` of the loop's plane lies in the opening.
+    fn contains(&self, x: Real, z: Real) -> bool {
+        let (fi, fk) = ((x - self.x0) / CELL, (z - self.z0) / CELL);
+        if !(fi >= 0.0 && fk >= 0.0) {
+            return false;
+        }
+        let (i, k) = (fi as usize, fk as usize);
+        i < self.nx && k < self.nz && self.inside[k * self.nx + i]
+    }
+
+    /// How many times the polyline (model frame) crosses the loop's plane
+    /// inside the opening.
+    pub(crate) fn crossings(&self, line: impl IntoIterator<Item = Vec3>) -> usize {
+        let mut count = 0;
+        let mut prev: Option<Vec3> = None;
+        for b in line {
+            if let Some(a) = prev {
+                let (da, db) = (a.y - self.y0, b.y - self.y0);
+                if (da > 0.0) != (db > 0.0) && da != db {
+                    let t = da / (da - db);
+                    let q = a + (b - a) * t;
+                    count += self.contains(q.x, q.z) as usize;
+                }
+            }
+            prev = Some(b);
+        }
+        count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::library::generate_mug;
+    use crate::scene::mug::MugSplit;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// A straight line along y through `(x, z)` of the plane y = 0, in the
+    /// mug frame (how a level hook crosses a hanging mug's handle).
+    fn across(x: Real, z: Real) -> [Vec3; 2] {
+        [Vec3::new(x, -0.1, z), Vec3::new(x, 0.1, z)]
+    }
+
+    #[test]
+    fn a_line_through_the_opening_threads_the_model_and_one_beside_it_does_not() {
+        for i in 0..6 {
+            let mug = generate_mug(2024, MugSplit::Train, i).unwrap();
+            let cloud = mug.sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(i as u64));
+            let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+            let c = mug.opening_centre().unwrap();
+            assert_eq!(
+                m.threaded_by(across(c.x, c.z)),
+                Some(true),
+                "mug {i}: the opening's centre"
+            );
+            // Above the rim, beyond the handle's reach, through the body.
+            let top = m.local_bounds().1.z;
+            assert_eq!(
+                m.threaded_by(across(c.x, top + 0.01)),
+                Some(false),
+                "mug {i}: above"
+            );
+            assert_eq!(
+                m.threaded_by(across(0.2, c.z)),
+                Some(false),
+                "mug {i}: beyond the handle"
+            );
+            assert_eq!(
+                m.threaded_by(across(0.0, c.z)),
+                Some(false),
+                "mug {i}: through the body"
+            );
+            // A line that misses the plane, or crosses it twice inside the opening, does not thread.
+            let [a, _] = across(c.x, c.z);
+            assert_eq!(
+                m.threaded_by([a, a + Vec3::X * 0.01]),
+                Some(false),
+                "mug {i}: no crossing"
+            );
+            let [a, b] = across(c.x, c.z);
+            assert_eq!(m.threaded_by([a, b, a]), Some(false), "mug {i}: back through");
+        }
+    }
+
+    #[test]
+    fn the_model_says_threaded_only_where_the_true_loop_is_threaded() {
+        // Level lines across the plane y = 0 around the handle: where the
+        // model says threaded, the true handle loop is threaded too (a hook
+        // the model sends through its opening passes the real one); where the
+        // true opening is wider than a rod the model mostly agrees.
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let (mut yes_wrong, mut yes, mut missed, mut roomy) = (0, 0, 0, 0);
+        for i in 0..8 {
+            let mug = generate_mug(2024, MugSplit::Train, i).unwrap();
+            let cloud = mug.sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(40 + i as u64));
+            let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+            let handle = mug.handle.as_ref().unwrap();
+            let clearance = mug.meta.handle_opening.unwrap().clearance;
+            let c = mug.opening_centre().unwrap();
+            for _ in 0..400 {
+                let (x, z) = (
+                    c.x + rng.random_range(-0.04..0.04),
+                    c.z + rng.random_range(-0.05..0.05),
+                );
+                let [a, b] = across(x, z);
+                let truth = handle.crossing(a, b).is_some();
+                let said = m.threaded_by([a, b]).unwrap();
+                if said {
+                    yes += 1;
+                    yes_wrong += !truth as usize;
+                }
+                // Well inside the true opening: a 5 mm rod would fit there.
+                if (x - c.x).hypot(z - c.z) < clearance - 0.005 {
+                    roomy += 1;
+                    missed += !said as usize;
+                }
+            }
+        }
+        assert!(yes > 200, "{yes} lines said threaded");
+        assert_eq!(
+            yes_wrong, 0,
+            "{yes_wrong} of {yes} lines said threaded miss the true loop"
+        );
+        assert!(
+            missed * 20 <= roomy,
+            "{missed} of {roomy} lines well inside the opening said not threaded"
+        );
+    }
+
+    #[test]
+    fn a_view_without_the_handle_cannot_tell() {
+        let mug = generate_mug(2024, MugSplit::Train, 2).unwrap();
+        // The body alone: every point on the far side of the handle's plane sector.
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(3))
+            .into_iter()
+            .filter(|p| p.x < 0.0)
+            .collect();
+        let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+        let c = mug.opening_centre().unwrap();
+        assert_eq!(m.threaded_by(across(c.x, c.z)), None);
+    }
+}
