@@ -1,0 +1,328 @@
+//! Where the user's setting loses its trials — a diagnostic, not a report.
+//!
+//! Runs the primary setting of `lhgd eval` (unknown mug, one camera view with
+//! 1 mm noise, pose given, K = 8) on held-out mugs, repeats each trial with
+//! the mug's exact mesh, and sorts the failures by what went wrong: no hook
+//! through the handle, or the hook through it but the rack sunk into the true
+//! mug (in the handle tube or the body, and whether the completed model had
+//! material there). It also measures the completed model's threading test
+//! (`CompletedMug::threaded_by`) against the true handle loop, and splits the
+//! success by the handle's free play around the rod.
+//!
+//! ```text
+//! cargo run --release -p lhgd --example failures -- --racks family --trials 1
+//! ```
+//!
+//! Its seeds are its own, not `lhgd eval`'s: numbers from it are a probe.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use burn::prelude::Device;
+use clap::{Parser, ValueEnum};
+use lhgd::cmd::eval::EVAL_PLACEMENT;
+use lhgd::dataset::samples::{CloudOptions, RandomScene};
+use lhgd::judge::{MeshSolid, handle_seen, penetration};
+use lhgd_engine::completion::CompletedMug;
+use lhgd_engine::geometry::{Pose, Real, Vec3, compose};
+use lhgd_engine::language::{RackFacts, ground};
+use lhgd_engine::pipeline::{GoalQuery, Instruction, Pipeline, PipelineConfig};
+use lhgd_engine::scene::mug::MugSplit;
+use lhgd_engine::scene::rack::Section;
+use lhgd_engine::scene::rack_family::RackSplit;
+use lhgd_engine::scene::success::{OVERLAP_TOL, hook_through_handle};
+use lhgd_engine::scene::{AssetLibrary, Mug, Rack};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Racks {
+    /// The paper's five racks, with the rack-specific model (`lhgd/`).
+    Paper,
+    /// The rack family's unseen racks, with the rack-general model (`lhgd_racks/`).
+    Family,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Split {
+    Unseen,
+    OutOfFamily,
+}
+
+#[derive(Parser, Debug)]
+struct Args {
+    #[arg(long, value_enum, default_value = "paper")]
+    racks: Racks,
+    #[arg(long, value_enum, default_value = "unseen")]
+    split: Split,
+    /// Trials per (mug, rack, hook).
+    #[arg(long, default_value_t = 2)]
+    trials: u64,
+    /// Mugs of the split, at most.
+    #[arg(long, default_value_t = 24)]
+    mugs: usize,
+    #[arg(long, default_value = "assets")]
+    assets: PathBuf,
+    #[arg(long, default_value = "assets/weights")]
+    models: PathBuf,
+}
+
+/// One trial's outcome, unknown mug and exact mesh.
+#[derive(Debug, Default, Clone)]
+struct Row {
+    /// The cloud shows the handle (`judge::handle_seen`).
+    seen: bool,
+    ok_unknown: bool,
+    ok_known: bool,
+    /// The unknown mug's top answer threads the named hook.
+    threads: bool,
+    /// Where the deepest rack point inside the true mug lies, and the
+    /// completed model's depth there (≤ 0: it called the point free).
+    deep_in_handle: bool,
+    model_depth: Real,
+    /// Per candidate of the unknown-mug answer: truly threaded and free.
+    candidates: Vec<(bool, bool)>,
+    /// Per candidate: what the completed model says of its threading.
+    model_threads: Vec<Option<bool>>,
+    /// The handle opening's clearance less the rod's half-thickness (m).
+    play: Option<Real>,
+    /// The completed model's clearance at the true opening's centre less the true one (m).
+    clearance_error: Option<Real>,
+}
+
+fn main() -> Result<()> {
+    let a = Args::parse();
+    let (weights, rack_ids) = match a.racks {
+        Racks::Paper => (a.models.join("lhgd"), None),
+        Racks::Family => {
+            let lib = AssetLibrary::load(&a.assets).context("loading the assets")?;
+            let racks = lib.load_family(&[RackSplit::Unseen])?;
+            (a.models.join("lhgd_racks"), Some(racks.iter().map(|r| r.meta.id.clone()).collect()))
+        }
+    };
+    let mut cfg = PipelineConfig::defaults(a.assets.clone(), weights.clone());
+    if let Some(ids) = rack_ids {
+        cfg.racks = ids;
+    }
+    let p = Pipeline::load(cfg, &Device::flex()).with_context(|| format!("loading {}", weights.display()))?;
+    let split = match a.split {
+        Split::Unseen => MugSplit::Unseen,
+        Split::OutOfFamily => MugSplit::OutOfFamily,
+    };
+    let mugs: Vec<&Mug> = p.assets.split(split).take(a.mugs).collect();
+    let mut jobs = Vec::new();
+    for (m, mug) in mugs.iter().enumerate() {
+        for (r, id) in p.racks().iter().enumerate() {
+            let rack = p.served_rack(id).context("a served rack")?;
+            for h in 0..rack.hooks.len() {
+                for t in 0..a.trials {
+                    let seed = ((m as u64 * 1000 + r as u64) * 10 + h as u64) * 1000 + t;
+                    jobs.push((*mug, rack, h, seed));
+                }
+            }
+        }
+    }
+    eprintln!("{} trials …", jobs.len());
+    let rows: Vec<Row> = jobs.par_iter().map(|&(mug, rack, h, seed)| trial(&p, mug, rack, h, seed)).collect();
+    for seen in [true, false] {
+        let r: Vec<&Row> = rows.iter().filter(|r| r.seen == seen).collect();
+        report(if seen { "handle seen" } else { "handle hidden" }, &r);
+    }
+    Ok(())
+}
+
+/// The instruction that names hook `h` of `rack` by an attribute (its label as a fallback).
+fn naming(rack: &Rack, h: usize) -> String {
+    let facts = RackFacts::of(rack);
+    facts
+        .valid()
+        .into_iter()
+        .find(|s| ground(s, &facts).ok().and_then(|g| g.hook) == Some(h))
+        .unwrap_or_else(|| lhgd_engine::language::sentence(&rack.hooks[h].label))
+}
+
+fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
+    let opts = CloudOptions {
+        noise_std: 0.001,
+        single_view: 1.0,
+        outliers: 0.01,
+        ..CloudOptions::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let scene = RandomScene::draw(mug, &EVAL_PLACEMENT, &opts, &mut rng);
+    let truth = scene.mug_pose;
+    let local: Vec<Vec3> = scene.cloud.iter().map(|&q| truth.inverse_transform_point(q)).collect();
+    let mut q = GoalQuery {
+        rack: rack.meta.id.clone(),
+        rack_pose: scene.rack_pose,
+        mug_pose: Some(truth),
+        known_mug: None,
+        instruction: Instruction::Text(naming(rack, h)),
+        cloud: scene.cloud.clone(),
+        k: 8,
+        seed,
+        skip_gdc: false,
+        deadline: None,
+    };
+    let mug_solid = MeshSolid::of_mug(mug);
+    let rack_solid = MeshSolid::of_rack(rack);
+    let judge = |g: &Pose| {
+        let threads = hook_through_handle(mug, g, rack, h, &scene.rack_pose);
+        (threads, penetration(&mug_solid, g, &rack_solid, &scene.rack_pose))
+    };
+    let unknown = p.plan(std::slice::from_ref(&q)).remove(0);
+    q.known_mug = Some(mug.meta.id.clone());
+    let known = p.plan(std::slice::from_ref(&q)).remove(0);
+    let rod = rack.meta.params.as_ref().and_then(|rp| rp.hooks.get(h)).map(|hp| match hp.section {
+        Section::Round { radius } => radius,
+        Section::Rect { thickness, .. } => 0.5 * thickness,
+    });
+    let opening = mug.meta.handle_opening;
+    let completed = CompletedMug::from_cloud(&local, p.config.gdc.unknown_mug_margin);
+    let mut row = Row {
+        seen: handle_seen(mug, &local),
+        play: opening.zip(rod).map(|(o, r)| o.clearance - r),
+        clearance_error: opening.zip(completed.as_ref()).map(|(o, c)| {
+            let centre = Vec3::from_array(o.centre);
+            -c.depth(centre) - o.clearance
+        }),
+        ..Row::default()
+    };
+    if let Ok(k) = known {
+        let (th, d) = judge(&compose(&k.candidates[0].delta, &truth));
+        row.ok_known = th && d <= OVERLAP_TOL;
+    }
+    let Ok(answer) = unknown else { return row };
+    let goals: Vec<Pose> = answer.candidates.iter().map(|c| compose(&c.delta, &truth)).collect();
+    row.candidates = goals
+        .iter()
+        .map(|g| {
+            let (th, d) = judge(g);
+            (th, d <= OVERLAP_TOL)
+        })
+        .collect();
+    row.model_threads = goals
+        .iter()
+        .map(|g| {
+            let m = completed.as_ref()?;
+            let mut any = false;
+            for hook in &rack.hooks {
+                let line = hook
+                    .centreline
+                    .iter()
+                    .map(|&c| g.inverse_transform_point(scene.rack_pose.transform_point(c)));
+                any |= m.threaded_by(line)?;
+            }
+            Some(any)
+        })
+        .collect();
+    let (th, d) = judge(&goals[0]);
+    row.threads = th;
+    row.ok_unknown = th && d <= OVERLAP_TOL;
+    if !row.ok_unknown && th {
+        // The deepest rack surface point inside the true mug, mug frame.
+        let rack_in_mug = goals[0].inverse() * scene.rack_pose;
+        let (depth, at) = rack
+            .mesh
+            .sample_surface(60_000, &mut ChaCha8Rng::seed_from_u64(3))
+            .into_iter()
+            .map(|s| rack_in_mug.transform_point(s))
+            .map(|s| (mug_solid.depth(s), s))
+            .fold((0.0, Vec3::ZERO), |a, b| if b.0 > a.0 { b } else { a });
+        if depth > 0.0
+            && let (Some(handle), Some(params)) = (&mug.handle, &mug.meta.params)
+        {
+            let n = handle.points.len();
+            let from_centreline = (0..n)
+                .map(|i| segment_distance(at, handle.points[i], handle.points[(i + 1) % n]))
+                .fold(Real::INFINITY, Real::min);
+            row.deep_in_handle = from_centreline < params.handle_radius + 0.002;
+            row.model_depth = completed.as_ref().map_or(-1.0, |c| c.depth(at));
+        }
+    }
+    row
+}
+
+fn segment_distance(p: Vec3, a: Vec3, b: Vec3) -> Real {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+    p.distance(a + ab * t)
+}
+
+fn pct(k: usize, n: usize) -> String {
+    format!("{k}/{n} ({:.1} %)", 100.0 * k as f64 / n.max(1) as f64)
+}
+
+fn report(what: &str, r: &[&Row]) {
+    let n = r.len();
+    println!(
+        "{what}: {n} trials; top-1 unknown mug {}, exact mesh {}",
+        pct(r.iter().filter(|x| x.ok_unknown).count(), n),
+        pct(r.iter().filter(|x| x.ok_known).count(), n)
+    );
+    let mut why: BTreeMap<&str, usize> = BTreeMap::new();
+    for f in r.iter().filter(|x| !x.ok_unknown) {
+        let c = match (f.threads, f.deep_in_handle, f.model_depth > 0.0) {
+            (false, _, _) => "no hook through the handle",
+            (true, true, false) => "threaded, sunk into the handle where the model had no material",
+            (true, true, true) => "threaded, sunk into the handle where the model had material",
+            (true, false, false) => "threaded, sunk into the body where the model had no material",
+            (true, false, true) => "threaded, sunk into the body where the model had material",
+        };
+        *why.entry(c).or_default() += 1;
+    }
+    for (c, k) in &why {
+        println!("  {c}: {k}");
+    }
+    let any = r.iter().filter(|x| x.candidates.iter().any(|c| c.0 && c.1)).count();
+    println!("  some candidate of the 8 threaded and free: {}", pct(any, n));
+    let open = r.iter().filter(|x| x.model_threads.iter().any(Option::is_some)).count();
+    let mut confusion = [[0usize; 2]; 2];
+    for x in r {
+        for (c, said) in x.candidates.iter().zip(&x.model_threads) {
+            if let Some(said) = said {
+                confusion[c.0 as usize][*said as usize] += 1;
+            }
+        }
+    }
+    println!(
+        "  completed handle encloses an opening: {}; candidates truly threaded: model says so {} / not {}; truly not: model says threaded {} / not {}",
+        pct(open, n),
+        confusion[1][1],
+        confusion[1][0],
+        confusion[0][1],
+        confusion[0][0]
+    );
+    let mut err: Vec<Real> = r.iter().filter_map(|x| x.clearance_error).filter(|e| e.abs() < 0.1).collect();
+    err.sort_by(Real::total_cmp);
+    if !err.is_empty() {
+        let q = |f: f64| err[((err.len() - 1) as f64 * f) as usize] * 1e3;
+        println!(
+            "  the model's clearance at the true opening's centre less the true one (mm): p10 {:.1}, median {:.1}, p90 {:.1}",
+            q(0.1),
+            q(0.5),
+            q(0.9)
+        );
+    }
+    let edges = [Real::NEG_INFINITY, 0.001, 0.003, 0.005, 0.007, Real::INFINITY];
+    let mut line = String::from("  by free play (clearance − rod half-thickness, mm):");
+    for w in edges.windows(2) {
+        let bin: Vec<&&Row> = r.iter().filter(|x| x.play.is_some_and(|p| p >= w[0] && p < w[1])).collect();
+        if bin.is_empty() {
+            continue;
+        }
+        let ok = bin.iter().filter(|x| x.ok_unknown).count();
+        let ok_known = bin.iter().filter(|x| x.ok_known).count();
+        line += &format!(
+            " [{:.0}, {:.0}): {} trials, {:.0} % / {:.0} % (exact mesh);",
+            w[0] * 1e3,
+            w[1] * 1e3,
+            bin.len(),
+            100.0 * ok as f64 / bin.len() as f64,
+            100.0 * ok_known as f64 / bin.len() as f64
+        );
+    }
+    println!("{line}");
+}
