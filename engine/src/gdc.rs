@@ -40,7 +40,9 @@ pub use rotated::RotatedRack;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GdcParams {
-    /// Correction iterations per candidate at most.
+    /// Correction iterations per candidate at most (an unknown mug's
+    /// correction may test its proposals a second time, without the model's
+    /// noise margin, see `Correction`; its count then runs to twice this).
     pub max_iters: usize,
     /// Correction timestep t_c: a step of the re-noising schedule
     /// (1..=[`TranslationRenoise::STEPS`]), not of the reverse diffusion.

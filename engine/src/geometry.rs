@@ -178,12 +178,36 @@ pub fn any_perpendicular(v: Vec3) -> Vec3 {
     v.any_orthonormal_vector()
 }
 
+/// The 4-connected neighbours of cell `c` of a row-major grid `nx` cells wide
+/// and `nz` rows high, in the order left, right, below, above (the floods of
+/// the handle's opening, in the completion and in a mesh import, visit them so).
+pub(crate) fn grid_neighbours4(c: usize, nx: usize, nz: usize) -> impl Iterator<Item = usize> {
+    let (i, k) = (c % nx, c / nx);
+    [
+        (i > 0).then(|| c - 1),
+        (i + 1 < nx).then(|| c + 1),
+        (k > 0).then(|| c - nx),
+        (k + 1 < nz).then(|| c + nx),
+    ]
+    .into_iter()
+    .flatten()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
     use rand::SeedableRng;
     use std::f32::consts::PI;
+
+    #[test]
+    fn a_grid_cell_has_its_four_neighbours_inside_the_grid_only() {
+        let n = |c| grid_neighbours4(c, 4, 3).collect::<Vec<_>>();
+        assert_eq!(n(0), [1, 4]);
+        assert_eq!(n(5), [4, 6, 1, 9]);
+        assert_eq!(n(11), [10, 7]);
+        assert_eq!(n(3), [2, 7]);
+    }
 
     fn same_rotation(a: Rot, b: Rot) -> Real {
         geodesic_deg(a, b)

@@ -53,7 +53,7 @@ pub fn mug_query(seed: u64, points: usize, k: usize) -> GoalQuery {
 }
 
 /// Checks an answer is usable: the asked count, finite unit poses, ranked
-/// (collision-free first, then C_GDC descending), the grounded hook.
+/// (collision-free first, then — a known mug — C_GDC descending), the grounded hook.
 pub fn check_answer(a: &GoalAnswer, q: &GoalQuery) -> Result<(), String> {
     if q.k > 0 && a.candidates.len() != q.k {
         return Err(format!("{} candidates, asked {}", a.candidates.len(), q.k));
@@ -75,9 +75,13 @@ pub fn check_answer(a: &GoalAnswer, q: &GoalQuery) -> Result<(), String> {
             return Err(format!("candidate {i} on hook {}", c.hook));
         }
     }
+    // Within the free (or the overlapping) candidates a known mug's are in
+    // C_GDC order; an unknown mug's put those threaded through its completed
+    // handle first, which the wire does not carry (WIRE.md, "Ranking").
+    let by_c_gdc = q.known_mug.is_some();
     for w in a.candidates.windows(2) {
-        let ordered =
-            (!w[0].overlap && w[1].overlap) || (w[0].overlap == w[1].overlap && w[0].c_gdc >= w[1].c_gdc);
+        let ordered = (!w[0].overlap && w[1].overlap)
+            || (w[0].overlap == w[1].overlap && (!by_c_gdc || w[0].c_gdc >= w[1].c_gdc));
         if !ordered {
             return Err(format!("not ranked: {:?} before {:?}", w[0], w[1]));
         }

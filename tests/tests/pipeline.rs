@@ -64,7 +64,9 @@ fn plans_are_ranked_world_frame_and_deterministic() {
         assert_eq!(ra.candidates.len(), 8);
         for w in ra.candidates.windows(2) {
             assert!(!w[0].overlap || w[1].overlap, "free candidates come first");
-            if w[0].overlap == w[1].overlap {
+            // An unknown mug's ranking puts those threaded through its
+            // completed handle first (`gdc::rank`), then C_GDC.
+            if w[0].overlap == w[1].overlap && qs[i].known_mug.is_some() {
                 assert!(w[0].c_gdc >= w[1].c_gdc, "then by C_GDC");
             }
         }

@@ -19,7 +19,7 @@
 //! model cannot say whether a hook threads it (`None`).
 
 use super::{CELL, CompletedMug};
-use crate::geometry::{Real, Vec3};
+use crate::geometry::{Real, Vec3, grid_neighbours4};
 
 /// The enclosed cells of the handle's plane.
 #[derive(Debug, Clone)]
@@ -58,24 +58,11 @@ impl Opening {
             outside[c] = true;
         }
         while let Some(c) = stack.pop() {
-            let (i, k) = (c % nx, c / nx);
-            let mut visit = |n: usize| {
+            for n in grid_neighbours4(c, nx, nz) {
                 if free[n] && !outside[n] {
                     outside[n] = true;
                     stack.push(n);
                 }
-            };
-            if i > 0 {
-                visit(c - 1);
-            }
-            if i + 1 < nx {
-                visit(c + 1);
-            }
-            if k > 0 {
-                visit(c - nx);
-            }
-            if k + 1 < nz {
-                visit(c + nx);
             }
         }
         let inside: Vec<bool> = free.iter().zip(&outside).map(|(f, o)| *f && !o).collect();

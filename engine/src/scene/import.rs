@@ -962,23 +962,11 @@ impl Slice {
                 if i == 0 || j == 0 || i + 1 == nx || j + 1 == nz {
                     touches_border = true;
                 }
-                let mut push = |n: usize| {
+                for n in crate::geometry::grid_neighbours4(c, nx, nz) {
                     if !self.material[n] && label[n] == 0 {
                         label[n] = next;
                         stack.push(n);
                     }
-                };
-                if i > 0 {
-                    push(c - 1);
-                }
-                if i + 1 < nx {
-                    push(c + 1);
-                }
-                if j > 0 {
-                    push(c - nx);
-                }
-                if j + 1 < nz {
-                    push(c + nx);
                 }
             }
             next += 1;
