@@ -99,7 +99,10 @@ fn main() -> Result<()> {
         Racks::Family => {
             let lib = AssetLibrary::load(&a.assets).context("loading the assets")?;
             let racks = lib.load_family(&[RackSplit::Unseen])?;
-            (a.models.join("lhgd_racks"), Some(racks.iter().map(|r| r.meta.id.clone()).collect()))
+            (
+                a.models.join("lhgd_racks"),
+                Some(racks.iter().map(|r| r.meta.id.clone()).collect()),
+            )
         }
     };
     let mut cfg = PipelineConfig::defaults(a.assets.clone(), weights.clone());
@@ -125,7 +128,10 @@ fn main() -> Result<()> {
         }
     }
     eprintln!("{} trials …", jobs.len());
-    let rows: Vec<Row> = jobs.par_iter().map(|&(mug, rack, h, seed)| trial(&p, mug, rack, h, seed)).collect();
+    let rows: Vec<Row> = jobs
+        .par_iter()
+        .map(|&(mug, rack, h, seed)| trial(&p, mug, rack, h, seed))
+        .collect();
     for seen in [true, false] {
         let r: Vec<&Row> = rows.iter().filter(|r| r.seen == seen).collect();
         report(if seen { "handle seen" } else { "handle hidden" }, &r);
@@ -153,7 +159,11 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let scene = RandomScene::draw(mug, &EVAL_PLACEMENT, &opts, &mut rng);
     let truth = scene.mug_pose;
-    let local: Vec<Vec3> = scene.cloud.iter().map(|&q| truth.inverse_transform_point(q)).collect();
+    let local: Vec<Vec3> = scene
+        .cloud
+        .iter()
+        .map(|&q| truth.inverse_transform_point(q))
+        .collect();
     let mut q = GoalQuery {
         rack: rack.meta.id.clone(),
         rack_pose: scene.rack_pose,
@@ -175,10 +185,15 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
     let unknown = p.plan(std::slice::from_ref(&q)).remove(0);
     q.known_mug = Some(mug.meta.id.clone());
     let known = p.plan(std::slice::from_ref(&q)).remove(0);
-    let rod = rack.meta.params.as_ref().and_then(|rp| rp.hooks.get(h)).map(|hp| match hp.section {
-        Section::Round { radius } => radius,
-        Section::Rect { thickness, .. } => 0.5 * thickness,
-    });
+    let rod = rack
+        .meta
+        .params
+        .as_ref()
+        .and_then(|rp| rp.hooks.get(h))
+        .map(|hp| match hp.section {
+            Section::Round { radius } => radius,
+            Section::Rect { thickness, .. } => 0.5 * thickness,
+        });
     let opening = mug.meta.handle_opening;
     let completed = CompletedMug::from_cloud(&local, p.config.gdc.unknown_mug_margin);
     let mut row = Row {
@@ -195,7 +210,11 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
         row.ok_known = th && d <= OVERLAP_TOL;
     }
     let Ok(answer) = unknown else { return row };
-    let goals: Vec<Pose> = answer.candidates.iter().map(|c| compose(&c.delta, &truth)).collect();
+    let goals: Vec<Pose> = answer
+        .candidates
+        .iter()
+        .map(|c| compose(&c.delta, &truth))
+        .collect();
     row.candidates = goals
         .iter()
         .map(|g| {
@@ -276,9 +295,15 @@ fn report(what: &str, r: &[&Row]) {
     for (c, k) in &why {
         println!("  {c}: {k}");
     }
-    let any = r.iter().filter(|x| x.candidates.iter().any(|c| c.0 && c.1)).count();
+    let any = r
+        .iter()
+        .filter(|x| x.candidates.iter().any(|c| c.0 && c.1))
+        .count();
     println!("  some candidate of the 8 threaded and free: {}", pct(any, n));
-    let open = r.iter().filter(|x| x.model_threads.iter().any(Option::is_some)).count();
+    let open = r
+        .iter()
+        .filter(|x| x.model_threads.iter().any(Option::is_some))
+        .count();
     let mut confusion = [[0usize; 2]; 2];
     for x in r {
         for (c, said) in x.candidates.iter().zip(&x.model_threads) {
@@ -295,7 +320,11 @@ fn report(what: &str, r: &[&Row]) {
         confusion[0][1],
         confusion[0][0]
     );
-    let mut err: Vec<Real> = r.iter().filter_map(|x| x.clearance_error).filter(|e| e.abs() < 0.1).collect();
+    let mut err: Vec<Real> = r
+        .iter()
+        .filter_map(|x| x.clearance_error)
+        .filter(|e| e.abs() < 0.1)
+        .collect();
     err.sort_by(Real::total_cmp);
     if !err.is_empty() {
         let q = |f: f64| err[((err.len() - 1) as f64 * f) as usize] * 1e3;
@@ -309,7 +338,10 @@ fn report(what: &str, r: &[&Row]) {
     let edges = [Real::NEG_INFINITY, 0.001, 0.003, 0.005, 0.007, Real::INFINITY];
     let mut line = String::from("  by free play (clearance − rod half-thickness, mm):");
     for w in edges.windows(2) {
-        let bin: Vec<&&Row> = r.iter().filter(|x| x.play.is_some_and(|p| p >= w[0] && p < w[1])).collect();
+        let bin: Vec<&&Row> = r
+            .iter()
+            .filter(|x| x.play.is_some_and(|p| p >= w[0] && p < w[1]))
+            .collect();
         if bin.is_empty() {
             continue;
         }
