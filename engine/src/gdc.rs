@@ -9,6 +9,12 @@
 //!    the mug lowered by z along world −z, on voxel samples;
 //! 3. rank: non-overlapping first, then C_GDC descending.
 //!
+//! An unknown mug's completed model goes beyond the paper: before step 1, an
+//! overlapping prediction whose hook crosses the model's handle plane at its
+//! opening is slid along that hook and centred in the opening ([`centred`]),
+//! and the first such placement free of the rack and still threaded is the
+//! answer; and its ranking puts threaded candidates before C_GDC ([`rank`]).
+//!
 //! Re-noising starts from the network's prediction at every iteration (a
 //! Gaussian search of σ ≈ 5.5 mm around it at t_c = 1), not from the previous
 //! proposal: a random walk would drift centimetres from the prediction in 100
@@ -416,6 +422,13 @@ pub fn correct(
     let Some(hint) = model.proposal_overlap_witness(predicted, rack, params.tolerance, 0, &mut turned) else {
         return Ok((*predicted, false, 0));
     };
+    // A prediction whose hook passes the completed handle near its opening
+    // is first moved, in the handle's plane, to put the hook where the
+    // opening has the most room (see [`centred`]): one deterministic
+    // proposal, tested as fitted with and then without the model's margin.
+    if let Some(found) = centred(model, predicted, rack, params, hint) {
+        return Ok(found);
+    }
     // A prediction the model sees threaded keeps its hook through the handle:
     // a free proposal that leaves it is a fallback, not an answer (see
     // [`Correction`]).
@@ -472,6 +485,75 @@ pub fn correct(
         Some((p, it)) => (p, false, it),
         None => (current, true, params.max_iters),
     })
+}
+
+/// How far from the completed handle's opening (m) a prediction's hook may
+/// cross the handle's plane and still be taken as aimed through it
+/// ([`centred`]): a hook that meets the tube counts, one through the body or
+/// beyond the handle does not.
+const CENTRING_REACH: Real = 0.006;
+
+/// How far along its hook (m, toward the tip when positive) [`centred`]
+/// slides a threaded prediction before centring it, in the order tried.
+/// The network often threads the handle near the hook's root with the body
+/// against the post or the wall board, centimetres deep: re-noising's
+/// millimetres cannot free it, sliding along the rod can and keeps it threaded.
+const SLIDES_MM: [i32; 21] = [
+    0, 3, -3, 6, -6, 9, -9, 12, -12, 15, 18, 21, 24, 27, 30, 33, 36, 39, 42, 45, 48,
+];
+
+/// A threaded placement for the prediction `p` (mug frame in the rack
+/// frame) whose hook crosses the completed handle's plane within
+/// [`CENTRING_REACH`] of its opening: `p` slid along that hook
+/// ([`SLIDES_MM`]) and moved in the handle's plane so the hook crosses it
+/// where the opening has room ([`CompletedMug::centring_shifts`], most room
+/// first). The first such pose free of the rack at `tol`, or else at `tol`
+/// plus the model's margin (the model as fitted), with the count of poses
+/// tested (at most `max_iters`); `None` for a known mug, a model with no closed opening, no hook
+/// near it, or no free pose.
+///
+/// Why: the network aims most samples through the handle (87 % of raw
+/// samples thread the true loop on a single view, `lab/examples/failures.rs`),
+/// but the completed model's opening is a millimetre or two smaller than
+/// the real one, so many touch its tube, and many sit with the body against
+/// the rack's mount; re-noising then finds its first free proposal off the
+/// hook, or none.
+fn centred(model: &MugModel, p: &Pose, rack: &Rack, params: &GdcParams, hint: usize) -> Option<(Pose, bool, usize)> {
+    let MugModel::Completed { mug, .. } = model else {
+        return None;
+    };
+    fn line<'a>(h: &'a crate::scene::Hook, p: &'a Pose) -> impl Iterator<Item = Vec3> + 'a {
+        h.centreline.iter().map(|&c| p.inverse_transform_point(c))
+    }
+    let (distance, along, hook) = rack
+        .hooks
+        .iter()
+        .filter_map(|h| mug.crossing_near_opening(line(h, p)).map(|(d, dir)| (d, dir, h)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    if distance > CENTRING_REACH {
+        return None;
+    }
+    // The hook's direction at the crossing, rack frame.
+    let along = p.rotation * along;
+    let placements: Vec<Pose> = SLIDES_MM
+        .iter()
+        .flat_map(|&slide| {
+            let slid = Pose::from_parts(p.translation + along * (slide as Real * 1e-3), p.rotation);
+            mug.centring_shifts(line(hook, &slid), CENTRING_REACH)
+                .into_iter()
+                .map(move |shift| Pose::from_parts(slid.translation + slid.rotation * shift, slid.rotation))
+        })
+        .collect();
+    let tries = [params.tolerance, params.tolerance + mug.margin()]
+        .into_iter()
+        .flat_map(|tol| placements.iter().map(move |c| (tol, c)))
+        .take(params.max_iters);
+    for (tested, (tol, c)) in tries.enumerate() {
+        if model.overlap_witness(c, rack, tol, hint).is_none() && model.threaded(c, rack) == Some(true) {
+            return Some((*c, false, tested + 1));
+        }
+    }
+    None
 }
 
 /// Proposals tested side by side when one proposal per iteration is drawn,
@@ -709,6 +791,7 @@ mod tests {
     use crate::scene::library::generate_mug;
     use crate::scene::mug::MugSplit;
     use crate::scene::rack::standard_racks;
+    use crate::scene::success::hook_through_handle;
     use crate::scene::{HangSide, hang_pose};
 
     fn fixture() -> (Mug, Rack) {
@@ -1224,6 +1307,51 @@ mod tests {
         );
     }
 
+    /// A threaded unknown mug slid down its hook until its body meets the
+    /// post, or moved in its handle's plane until the rod sinks into the
+    /// tube: the correction puts it back on the hook, free of the rack and
+    /// threaded as the exact mesh (not the completed model) judges it.
+    #[test]
+    fn a_threaded_unknown_mug_against_the_post_or_the_tube_is_slid_and_centred_free() {
+        let (mug, rack) = fixture();
+        let cloud = mug.sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(5));
+        let model = MugModel::completed(&cloud, 0.001).unwrap();
+        let exact = MugModel::known(&mug);
+        let params = GdcParams::default();
+        let renoise = TranslationRenoise::new(params.beta_start).unwrap();
+        let hung = hang_pose(&mug, &rack, 0, HangSide::Left, 0.6).unwrap();
+        let line = &rack.hooks[0].centreline;
+        let along = (line[line.len() - 1] - line[0]).normalize();
+        let threads = |p: &Pose| hook_through_handle(&mug, p, &rack, 0, &Pose::IDENTITY);
+        let mut moved: Vec<(&str, Pose)> = Vec::new();
+        for k in 1..=16 {
+            let toward_post = -along * (k as Real * 0.004);
+            moved.push(("toward the post", pose(hung.rotation, hung.translation + toward_post)));
+        }
+        for k in -8..=8 {
+            // Up or down the handle's plane (the mug frame's x-z plane).
+            let in_plane = hung.rotation * Vec3::new(0.0, 0.0, k as Real * 0.002);
+            moved.push(("in the handle's plane", pose(hung.rotation, hung.translation + in_plane)));
+        }
+        let mut cases = [0, 0];
+        for (n, (how, p)) in moved.iter().enumerate() {
+            if !exact.overlaps(p, &rack, params.tolerance) || !threads(p) {
+                continue;
+            }
+            cases[(*how == "toward the post") as usize] += 1;
+            let (q, overlap, _) =
+                correct(&model, p, &rack, &params, &renoise, &mut candidate_rng(n as u64, 0), None).unwrap();
+            assert!(!overlap, "{how} ({n}): the model still overlaps");
+            assert!(
+                !exact.overlaps(&q, &rack, params.tolerance),
+                "{how} ({n}): the exact mesh overlaps by {} m",
+                exact.penetration(&q, &rack)
+            );
+            assert!(threads(&q), "{how} ({n}): off the hook");
+        }
+        assert!(cases[0] >= 2 && cases[1] >= 2, "{cases:?} overlapping and threaded");
+    }
+
     /// The chunked parallel search returns what the one-by-one loop returns
     /// — the paper's, with a threaded prediction kept threaded (first the
     /// free proposal still threaded, then one free of the model as fitted,
@@ -1271,7 +1399,7 @@ mod tests {
         let bits = |p: &Pose| p.translation.to_array().map(f32::to_bits);
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         let (mut tested, mut stuck, mut late, mut threaded) = (0, 0, 0, 0);
-        let (mut relaxed, mut fell_back) = (0, 0);
+        let (mut relaxed, mut fell_back, mut centred_n) = (0, 0, 0);
         for model in [MugModel::known(&mug), MugModel::completed(&cloud, 0.001).unwrap()] {
             let margin = match &model {
                 MugModel::Completed { mug, .. } => Some(mug.margin()),
@@ -1291,7 +1419,12 @@ mod tests {
                 let keep = model.threaded(&p, &rack) == Some(true);
                 let on_hook = |q: &Pose| !keep || model.threaded(q, &rack) == Some(true);
                 let relax = margin.filter(|_| keep);
-                let want = sequential(&model, &p, &on_hook, relax, &mut candidate_rng(n, 0));
+                // A threaded placement found by sliding and centring answers
+                // first ([`centred`]); else the proposals, one by one.
+                let placed = centred(&model, &p, &rack, &params, 0);
+                centred_n += placed.is_some() as usize;
+                let want = placed
+                    .unwrap_or_else(|| sequential(&model, &p, &on_hook, relax, &mut candidate_rng(n, 0)));
                 let got = correct(
                     &model,
                     &p,
@@ -1306,6 +1439,9 @@ mod tests {
                 assert_eq!((got.1, got.2), (want.1, want.2), "shift {shift:?}");
                 tested += 1;
                 threaded += keep as usize;
+                if placed.is_some() {
+                    continue;
+                }
                 stuck += want.1 as usize;
                 late += (!want.1 && want.2 > SEQUENTIAL_ITERATIONS) as usize;
                 // A stand-in that keeps only proposals left of the prediction.
@@ -1339,8 +1475,8 @@ mod tests {
             "{tested} overlapping, {late} freed in the chunks, {stuck} stuck, {threaded} threaded"
         );
         assert!(
-            relaxed >= 1 && fell_back >= 1,
-            "{relaxed} relaxed, {fell_back} fell back"
+            relaxed >= 1 && fell_back >= 1 && centred_n >= 1,
+            "{relaxed} relaxed, {fell_back} fell back, {centred_n} placed by centring"
         );
     }
 }

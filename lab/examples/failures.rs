@@ -5,7 +5,8 @@
 //! the mug's exact mesh, and sorts the failures by what went wrong: no hook
 //! through the handle, or the hook through it but the rack sunk into the true
 //! mug (in the handle tube or the body, and whether the completed model had
-//! material there). It also measures the completed model's threading test
+//! material there). It counts the network's raw samples (no GDC) that
+//! thread the true loop, for the trials no answer threaded. It also measures the completed model's threading test
 //! (`CompletedMug::threaded_by`) against the true handle loop, and splits the
 //! success by the handle's free play around the rod.
 //!
@@ -90,6 +91,8 @@ struct Row {
     play: Option<Real>,
     /// The completed model's clearance at the true opening's centre less the true one (m).
     clearance_error: Option<Real>,
+    /// Per raw sample (no GDC): truly threaded, and what the completed model says.
+    raw: Vec<(bool, Option<bool>)>,
 }
 
 fn main() -> Result<()> {
@@ -183,6 +186,9 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
         (threads, penetration(&mug_solid, g, &rack_solid, &scene.rack_pose))
     };
     let unknown = p.plan(std::slice::from_ref(&q)).remove(0);
+    q.skip_gdc = true;
+    let raw = p.plan(std::slice::from_ref(&q)).remove(0);
+    q.skip_gdc = false;
     q.known_mug = Some(mug.meta.id.clone());
     let known = p.plan(std::slice::from_ref(&q)).remove(0);
     let rod = rack
@@ -222,21 +228,29 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
             (th, d <= OVERLAP_TOL)
         })
         .collect();
-    row.model_threads = goals
-        .iter()
-        .map(|g| {
-            let m = completed.as_ref()?;
-            let mut any = false;
-            for hook in &rack.hooks {
-                let line = hook
-                    .centreline
-                    .iter()
-                    .map(|&c| g.inverse_transform_point(scene.rack_pose.transform_point(c)));
-                any |= m.threaded_by(line)?;
-            }
-            Some(any)
-        })
-        .collect();
+    let model_says = |g: &Pose| {
+        let m = completed.as_ref()?;
+        let mut any = false;
+        for hook in &rack.hooks {
+            let line = hook
+                .centreline
+                .iter()
+                .map(|&c| g.inverse_transform_point(scene.rack_pose.transform_point(c)));
+            any |= m.threaded_by(line)?;
+        }
+        Some(any)
+    };
+    if let Ok(raw) = &raw {
+        row.raw = raw
+            .candidates
+            .iter()
+            .map(|c| {
+                let g = compose(&c.delta, &truth);
+                (hook_through_handle(mug, &g, rack, h, &scene.rack_pose), model_says(&g))
+            })
+            .collect();
+    }
+    row.model_threads = goals.iter().map(model_says).collect();
     let (th, d) = judge(&goals[0]);
     row.threads = th;
     row.ok_unknown = th && d <= OVERLAP_TOL;
@@ -300,6 +314,26 @@ fn report(what: &str, r: &[&Row]) {
         .filter(|x| x.candidates.iter().any(|c| c.0 && c.1))
         .count();
     println!("  some candidate of the 8 threaded and free: {}", pct(any, n));
+    let missed: Vec<&&Row> = r.iter().filter(|x| !x.ok_unknown && !x.threads).collect();
+    let raw_threaded = missed.iter().filter(|x| x.raw.iter().any(|c| c.0)).count();
+    let raw_said = missed
+        .iter()
+        .filter(|x| x.raw.iter().any(|c| c.0 && c.1 == Some(true)))
+        .count();
+    let no_opening = missed
+        .iter()
+        .filter(|x| x.raw.iter().any(|c| c.0) && x.raw.iter().all(|c| c.1.is_none()))
+        .count();
+    println!("  of those with a raw sample threaded, the completed handle enclosed no opening in {no_opening}");
+    let raw_all: usize = r.iter().map(|x| x.raw.iter().filter(|c| c.0).count()).sum();
+    let raw_n: usize = r.iter().map(|x| x.raw.len()).sum();
+    println!(
+        "  raw samples (no GDC) threaded: {}; of the {} trials with no hook through the handle, some raw sample threaded in {}, one the model also called threaded in {}",
+        pct(raw_all, raw_n),
+        missed.len(),
+        raw_threaded,
+        raw_said
+    );
     let open = r
         .iter()
         .filter(|x| x.model_threads.iter().any(Option::is_some))

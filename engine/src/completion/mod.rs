@@ -63,6 +63,9 @@ pub const HANDLE_SEEN_POINTS: usize = 10;
 const BIN: Real = 0.004;
 /// Footprint grid of the handle (m).
 const CELL: Real = 0.001;
+
+/// How many room levels, 1 mm apart, [`CompletedMug::centring_shifts`] offers.
+pub const CENTRING_ROOM_STEPS: usize = 4;
 /// Outlier rejection: a point needs this many other points this close (m).
 pub const MIN_NEIGHBOURS: usize = 2;
 pub const NEIGHBOUR_RADIUS: Real = 0.006;
@@ -812,6 +815,53 @@ impl CompletedMug {
         let o = self.opening.as_ref()?;
         let line = centreline.into_iter().map(|p| self.to_local.transform_point(p));
         Some(o.crossings(line) % 2 == 1)
+    }
+
+    /// For a hook's centreline (points in the given mug frame) that crosses
+    /// the handle's plane within `reach` (m) of the opening: the shifts of
+    /// the mug (given mug frame) that move the crossing to the nearest place
+    /// where a rod has at least the opening's most room, then 1, 2 and 3 mm
+    /// less ([`CENTRING_ROOM_STEPS`]; repeats left out), and the crossing's
+    /// distance from the opening. Empty without a closed opening or such a
+    /// crossing. A shift lies in the plane, so it moves every crossing of the
+    /// line by the same amount: after it the line crosses there exactly.
+    ///
+    /// Most room first: the model's opening is a little smaller than the
+    /// real one, so where the model has the most room the real mug does too;
+    /// less room moves the mug less (a tall handle's opening is a slot, as
+    /// wide along most of its height).
+    pub fn centring_shifts(&self, centreline: impl IntoIterator<Item = Vec3>, reach: Real) -> Vec<Vec3> {
+        let Some(o) = self.opening.as_ref() else {
+            return Vec::new();
+        };
+        let line = centreline.into_iter().map(|p| self.to_local.transform_point(p));
+        let Some((crossing, distance, _)) = o.crossing_nearest(line) else {
+            return Vec::new();
+        };
+        if distance > reach {
+            return Vec::new();
+        }
+        let mut shifts: Vec<Vec3> = Vec::new();
+        for k in 0..CENTRING_ROOM_STEPS {
+            let min_room = o.max_room() - k as Real * 0.001;
+            if let Some(target) = o.nearest_with_room(crossing, min_room) {
+                let shift = self.to_local.rotation.inverse() * (crossing - target);
+                if !shifts.contains(&shift) {
+                    shifts.push(shift);
+                }
+            }
+        }
+        shifts
+    }
+
+    /// How far a hook's centreline (given mug frame) crosses the handle's
+    /// plane from the opening (m, see [`Self::centring_shifts`]), and the
+    /// centreline's unit direction there (given mug frame).
+    pub fn crossing_near_opening(&self, centreline: impl IntoIterator<Item = Vec3>) -> Option<(Real, Vec3)> {
+        let o = self.opening.as_ref()?;
+        let line = centreline.into_iter().map(|p| self.to_local.transform_point(p));
+        o.crossing_nearest(line)
+            .map(|(_, d, dir)| (d, self.to_local.rotation.inverse() * dir))
     }
 
     /// How deep a mug-frame point lies inside the completed mug (m, ≤ 0 outside).

@@ -31,7 +31,16 @@ pub(crate) struct Opening {
     y0: Real,
     /// Row-major (`nx` a row): whether the cell is enclosed and free.
     inside: Vec<bool>,
+    /// The enclosed cells (row-major indices, ascending).
+    enclosed: Vec<usize>,
+    /// Per cell (row-major, 0 outside the opening): the room a rod centred
+    /// there has, to the model's nearest material (m).
+    room: Vec<Real>,
+    /// The largest of `room`.
+    max_room: Real,
 }
+
+
 
 impl Opening {
     /// The opening of `mug`'s handle, `None` when it has no handle or its
@@ -66,14 +75,79 @@ impl Opening {
             }
         }
         let inside: Vec<bool> = free.iter().zip(&outside).map(|(f, o)| *f && !o).collect();
-        inside.iter().any(|&b| b).then_some(Opening {
+        let room = room_of_cells(&inside, &free, nx, nz);
+        let max_room = room.iter().copied().fold(0.0, Real::max);
+        let enclosed: Vec<usize> = (0..nx * nz).filter(|&c| inside[c]).collect();
+        (!enclosed.is_empty()).then_some(Opening {
             x0,
             z0,
             nx,
             nz,
             y0,
             inside,
+            enclosed,
+            room,
+            max_room,
         })
+    }
+
+    /// The most room (m) a rod through the opening has anywhere in it.
+    pub(crate) fn max_room(&self) -> Real {
+        self.max_room
+    }
+
+    fn cell_centre(&self, c: usize) -> Vec3 {
+        Vec3::new(
+            self.x0 + ((c % self.nx) as Real + 0.5) * CELL,
+            self.y0,
+            self.z0 + ((c / self.nx) as Real + 0.5) * CELL,
+        )
+    }
+
+    /// The enclosed cell nearest `q` (a point of the loop's plane) that
+    /// satisfies `keep`, and its distance from `q` (the first such cell in
+    /// row-major order on a tie).
+    fn nearest_cell(&self, q: Vec3, keep: impl Fn(usize) -> bool) -> Option<(usize, Real)> {
+        let mut best: Option<(usize, Real)> = None;
+        for c in self.enclosed.iter().copied().filter(|&c| keep(c)) {
+            let d = q.distance_squared(self.cell_centre(c));
+            if best.is_none_or(|(_, b)| d < b) {
+                best = Some((c, d));
+            }
+        }
+        best.map(|(c, d)| (c, d.sqrt()))
+    }
+
+    /// Where the polyline (model frame) crosses the loop's plane nearest the
+    /// opening, that crossing's distance from it (m, to the centre of the
+    /// nearest enclosed cell), and the polyline's unit direction there;
+    /// `None` when it does not cross the plane.
+    pub(crate) fn crossing_nearest(&self, line: impl IntoIterator<Item = Vec3>) -> Option<(Vec3, Real, Vec3)> {
+        let mut best: Option<(Vec3, Real, Vec3)> = None;
+        let mut prev: Option<Vec3> = None;
+        for b in line {
+            if let Some(a) = prev {
+                let (da, db) = (a.y - self.y0, b.y - self.y0);
+                if (da > 0.0) != (db > 0.0) && da != db {
+                    let q = a + (b - a) * (da / (da - db));
+                    let q = Vec3::new(q.x, self.y0, q.z);
+                    if let Some((_, d)) = self.nearest_cell(q, |_| true)
+                        && best.is_none_or(|(_, b, _)| d < b)
+                    {
+                        best = Some((q, d, (b - a).normalize()));
+                    }
+                }
+            }
+            prev = Some(b);
+        }
+        best
+    }
+
+    /// The centre of the enclosed cell nearest `q` (a point of the loop's
+    /// plane) where a rod has at least `min_room` (m) of room.
+    pub(crate) fn nearest_with_room(&self, q: Vec3, min_room: Real) -> Option<Vec3> {
+        self.nearest_cell(q, |c| self.room[c] >= min_room)
+            .map(|(c, _)| self.cell_centre(c))
     }
 
     /// Whether the point `(x, z)` of the loop's plane lies in the opening.
@@ -104,6 +178,45 @@ impl Opening {
         }
         count
     }
+}
+
+/// Per cell (row-major): for an enclosed cell, the distance (m) from its
+/// centre to the near side of the nearest blocked cell; 0 elsewhere. Only
+/// blocked cells touching the opening (8-neighbours of an enclosed cell) are
+/// asked: the loop that encloses it is where a rod through it meets
+/// material first.
+fn room_of_cells(inside: &[bool], free: &[bool], nx: usize, nz: usize) -> Vec<Real> {
+    let at = |c: usize| ((c % nx) as isize, (c / nx) as isize);
+    let mut rim: Vec<(isize, isize)> = Vec::new();
+    let mut seen = vec![false; nx * nz];
+    for c in (0..nx * nz).filter(|&c| inside[c]) {
+        let (i, k) = at(c);
+        for (di, dk) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+            let (a, b) = (i + di, k + dk);
+            if a < 0 || b < 0 || a >= nx as isize || b >= nz as isize {
+                continue;
+            }
+            let n = b as usize * nx + a as usize;
+            if !free[n] && !seen[n] {
+                seen[n] = true;
+                rim.push((a, b));
+            }
+        }
+    }
+    (0..nx * nz)
+        .map(|c| {
+            if !inside[c] {
+                return 0.0;
+            }
+            let (i, k) = at(c);
+            let d2 = rim
+                .iter()
+                .map(|&(a, b)| (a - i).pow(2) + (b - k).pow(2))
+                .min()
+                .map_or(0.0, |d2| d2 as Real);
+            (d2.sqrt() - 0.5).max(0.0) * CELL
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -204,6 +317,39 @@ mod tests {
             missed * 20 <= roomy,
             "{missed} of {roomy} lines well inside the opening said not threaded"
         );
+    }
+
+    #[test]
+    fn a_line_through_the_tube_is_shifted_to_cross_where_the_opening_has_room() {
+        for i in 0..6 {
+            let mug = generate_mug(2024, MugSplit::Train, i).unwrap();
+            let cloud = mug.sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(i as u64));
+            let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+            let c = mug.opening_centre().unwrap();
+            // From the opening's centre outward until the line meets the tube.
+            let x = (0..60)
+                .map(|k| c.x + k as Real * 0.0005)
+                .find(|&x| m.depth(Vec3::new(x, 0.0, c.z)) > 0.0)
+                .expect("the tube beyond the opening");
+            let line = across(x, c.z);
+            assert_eq!(m.threaded_by(line), Some(false), "mug {i}: in the tube");
+            let (distance, along) = m.crossing_near_opening(line).unwrap();
+            assert!(distance < 0.006, "mug {i}: {distance} m from the opening");
+            assert!(along.y.abs() > 0.99, "mug {i}: direction {along:?}");
+            let shifts = m.centring_shifts(line, 0.006);
+            assert!(!shifts.is_empty(), "mug {i}: no shift");
+            for (k, s) in shifts.iter().enumerate() {
+                // The mug moved by `s`: the line, in its frame, by `-s`.
+                let moved = line.map(|p| p - *s);
+                assert!(s.y.abs() < 1e-6, "mug {i}: shift {s:?} leaves the plane");
+                assert_eq!(m.threaded_by(moved), Some(true), "mug {i}: shift {k}");
+                let at = Vec3::new(x - s.x, 0.0, c.z - s.z);
+                assert!(m.depth(at) < 0.0, "mug {i}: shift {k} crosses in the model");
+            }
+            // Through the body, or beyond the handle: nothing to centre.
+            assert!(m.centring_shifts(across(0.0, c.z), 0.006).is_empty(), "mug {i}: body");
+            assert!(m.centring_shifts(across(0.2, c.z), 0.006).is_empty(), "mug {i}: beyond");
+        }
     }
 
     #[test]
