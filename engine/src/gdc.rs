@@ -518,7 +518,13 @@ const SLIDES_MM: [i32; 21] = [
 /// the real one, so many touch its tube, and many sit with the body against
 /// the rack's mount; re-noising then finds its first free proposal off the
 /// hook, or none.
-fn centred(model: &MugModel, p: &Pose, rack: &Rack, params: &GdcParams, hint: usize) -> Option<(Pose, bool, usize)> {
+fn centred(
+    model: &MugModel,
+    p: &Pose,
+    rack: &Rack,
+    params: &GdcParams,
+    hint: usize,
+) -> Option<(Pose, bool, usize)> {
     let MugModel::Completed { mug, .. } = model else {
         return None;
     };
@@ -1326,12 +1332,18 @@ mod tests {
         let mut moved: Vec<(&str, Pose)> = Vec::new();
         for k in 1..=16 {
             let toward_post = -along * (k as Real * 0.004);
-            moved.push(("toward the post", pose(hung.rotation, hung.translation + toward_post)));
+            moved.push((
+                "toward the post",
+                pose(hung.rotation, hung.translation + toward_post),
+            ));
         }
         for k in -8..=8 {
             // Up or down the handle's plane (the mug frame's x-z plane).
             let in_plane = hung.rotation * Vec3::new(0.0, 0.0, k as Real * 0.002);
-            moved.push(("in the handle's plane", pose(hung.rotation, hung.translation + in_plane)));
+            moved.push((
+                "in the handle's plane",
+                pose(hung.rotation, hung.translation + in_plane),
+            ));
         }
         let mut cases = [0, 0];
         for (n, (how, p)) in moved.iter().enumerate() {
@@ -1339,8 +1351,16 @@ mod tests {
                 continue;
             }
             cases[(*how == "toward the post") as usize] += 1;
-            let (q, overlap, _) =
-                correct(&model, p, &rack, &params, &renoise, &mut candidate_rng(n as u64, 0), None).unwrap();
+            let (q, overlap, _) = correct(
+                &model,
+                p,
+                &rack,
+                &params,
+                &renoise,
+                &mut candidate_rng(n as u64, 0),
+                None,
+            )
+            .unwrap();
             assert!(!overlap, "{how} ({n}): the model still overlaps");
             assert!(
                 !exact.overlaps(&q, &rack, params.tolerance),
@@ -1349,7 +1369,10 @@ mod tests {
             );
             assert!(threads(&q), "{how} ({n}): off the hook");
         }
-        assert!(cases[0] >= 2 && cases[1] >= 2, "{cases:?} overlapping and threaded");
+        assert!(
+            cases[0] >= 2 && cases[1] >= 2,
+            "{cases:?} overlapping and threaded"
+        );
     }
 
     /// The chunked parallel search returns what the one-by-one loop returns

@@ -246,7 +246,10 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
             .iter()
             .map(|c| {
                 let g = compose(&c.delta, &truth);
-                (hook_through_handle(mug, &g, rack, h, &scene.rack_pose), model_says(&g))
+                (
+                    hook_through_handle(mug, &g, rack, h, &scene.rack_pose),
+                    model_says(&g),
+                )
             })
             .collect();
     }
@@ -324,7 +327,9 @@ fn report(what: &str, r: &[&Row]) {
         .iter()
         .filter(|x| x.raw.iter().any(|c| c.0) && x.raw.iter().all(|c| c.1.is_none()))
         .count();
-    println!("  of those with a raw sample threaded, the completed handle enclosed no opening in {no_opening}");
+    println!(
+        "  of those with a raw sample threaded, the completed handle enclosed no opening in {no_opening}"
+    );
     let raw_all: usize = r.iter().map(|x| x.raw.iter().filter(|c| c.0).count()).sum();
     let raw_n: usize = r.iter().map(|x| x.raw.len()).sum();
     println!(

@@ -40,8 +40,6 @@ pub(crate) struct Opening {
     max_room: Real,
 }
 
-
-
 impl Opening {
     /// The opening of `mug`'s handle, `None` when it has no handle or its
     /// loop encloses no cell.
@@ -122,7 +120,10 @@ impl Opening {
     /// opening, that crossing's distance from it (m, to the centre of the
     /// nearest enclosed cell), and the polyline's unit direction there;
     /// `None` when it does not cross the plane.
-    pub(crate) fn crossing_nearest(&self, line: impl IntoIterator<Item = Vec3>) -> Option<(Vec3, Real, Vec3)> {
+    pub(crate) fn crossing_nearest(
+        &self,
+        line: impl IntoIterator<Item = Vec3>,
+    ) -> Option<(Vec3, Real, Vec3)> {
         let mut best: Option<(Vec3, Real, Vec3)> = None;
         let mut prev: Option<Vec3> = None;
         for b in line {
@@ -191,7 +192,16 @@ fn room_of_cells(inside: &[bool], free: &[bool], nx: usize, nz: usize) -> Vec<Re
     let mut seen = vec![false; nx * nz];
     for c in (0..nx * nz).filter(|&c| inside[c]) {
         let (i, k) = at(c);
-        for (di, dk) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+        for (di, dk) in [
+            (-1, -1),
+            (0, -1),
+            (1, -1),
+            (-1, 0),
+            (1, 0),
+            (-1, 1),
+            (0, 1),
+            (1, 1),
+        ] {
             let (a, b) = (i + di, k + dk);
             if a < 0 || b < 0 || a >= nx as isize || b >= nz as isize {
                 continue;
@@ -347,8 +357,14 @@ mod tests {
                 assert!(m.depth(at) < 0.0, "mug {i}: shift {k} crosses in the model");
             }
             // Through the body, or beyond the handle: nothing to centre.
-            assert!(m.centring_shifts(across(0.0, c.z), 0.006).is_empty(), "mug {i}: body");
-            assert!(m.centring_shifts(across(0.2, c.z), 0.006).is_empty(), "mug {i}: beyond");
+            assert!(
+                m.centring_shifts(across(0.0, c.z), 0.006).is_empty(),
+                "mug {i}: body"
+            );
+            assert!(
+                m.centring_shifts(across(0.2, c.z), 0.006).is_empty(),
+                "mug {i}: beyond"
+            );
         }
     }
 
