@@ -13,7 +13,9 @@
 //! overlapping prediction whose hook crosses the model's handle plane at its
 //! opening is slid along that hook and centred in the opening ([`centred`]),
 //! and the first such placement free of the rack and still threaded is the
-//! answer; and its ranking puts threaded candidates before C_GDC ([`rank`]).
+//! answer; and its ranking puts threaded candidates before C_GDC ([`rank`]),
+//! or, when the cloud hid the handle, the candidates that agree on where the
+//! hook crosses the handle's plane ([`agreement`], [`rank_for`]).
 //!
 //! Re-noising starts from the network's prediction at every iteration (a
 //! Gaussian search of σ ≈ 5.5 mm around it at t_c = 1), not from the previous
@@ -38,6 +40,7 @@ use crate::scene::{Mug, Rack};
 use crate::schedule::ScheduleError;
 use crate::schedule::hybrid::TranslationRenoise;
 
+pub mod agreement;
 mod rotated;
 pub use rotated::RotatedRack;
 
@@ -746,7 +749,12 @@ pub fn correct_and_rank(
             })
         })
         .collect::<Result<_, GdcError>>()?;
-    rank(&mut scored);
+    if let MugModel::Completed { mug, .. } = model
+        && !mug.handle_seen()
+    {
+        agreement::settle_on_mode(model, mug, rack, down, params, &mut scored);
+    }
+    rank_for(model, rack, &mut scored);
     Ok(scored)
 }
 
@@ -764,6 +772,39 @@ pub fn rank(scored: &mut [Scored]) {
             .then(b.c_gdc.total_cmp(&a.c_gdc))
             .then(a.index.cmp(&b.index))
     });
+}
+
+/// [`rank`], except for a completed mug whose cloud hid the handle
+/// ([`CompletedMug::handle_seen`] false): there C_GDC rewards the body
+/// landing on the hook, so agreement among the candidates on where the hook
+/// crosses the handle's plane ([`agreement`]) ranks before it (after the
+/// overlap flag and the threading test).
+pub fn rank_for(model: &MugModel, rack: &Rack, scored: &mut [Scored]) {
+    let MugModel::Completed { mug, .. } = model else {
+        return rank(scored);
+    };
+    if mug.handle_seen() {
+        return rank(scored);
+    }
+    let crossings: Vec<_> = scored
+        .iter()
+        .map(|s| agreement::crossing(mug, &s.pose, rack))
+        .collect();
+    let mut keyed: Vec<(Real, Scored)> = agreement::agreement(&crossings)
+        .into_iter()
+        .zip(scored.iter().copied())
+        .collect();
+    keyed.sort_by(|(ga, a), (gb, b)| {
+        a.overlap
+            .cmp(&b.overlap)
+            .then((a.threaded != Some(true)).cmp(&(b.threaded != Some(true))))
+            .then(gb.total_cmp(ga))
+            .then(b.c_gdc.total_cmp(&a.c_gdc))
+            .then(a.index.cmp(&b.index))
+    });
+    for (slot, (_, s)) in scored.iter_mut().zip(keyed) {
+        *slot = s;
+    }
 }
 
 /// Score without correction (the `skip GDC` flag): overlap flags and C_GDC only.
@@ -786,7 +827,7 @@ pub fn score_only(
             threaded: model.threaded(p, rack),
         })
         .collect();
-    rank(&mut scored);
+    rank_for(model, rack, &mut scored);
     scored
 }
 
@@ -1372,6 +1413,107 @@ mod tests {
         assert!(
             cases[0] >= 2 && cases[1] >= 2,
             "{cases:?} overlapping and threaded"
+        );
+    }
+
+    /// A view from behind hides the handle: the completed model is the body
+    /// alone, and C_GDC prefers the poses whose body sits over the hook. The
+    /// candidates that agree on where the hook crosses the handle's plane —
+    /// here the hung ones, on both sides — rank first instead.
+    #[test]
+    fn a_hidden_handle_ranks_the_agreeing_candidates_before_c_gdc() {
+        let (mug, rack) = fixture();
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(6))
+            .into_iter()
+            .filter(|p| p.x < 0.0)
+            .collect();
+        let model = MugModel::completed(&cloud, 0.001).unwrap();
+        let MugModel::Completed { mug: completed, .. } = &model else {
+            unreachable!()
+        };
+        assert!(!completed.handle_seen());
+        let params = GdcParams::default();
+        let threads = |p: &Pose| hook_through_handle(&mug, p, &rack, 0, &Pose::IDENTITY);
+        let mut candidates = Vec::new();
+        for (k, side) in [HangSide::Left, HangSide::Right, HangSide::Left]
+            .into_iter()
+            .enumerate()
+        {
+            let hung = hang_pose(&mug, &rack, 0, side, 0.55 + 0.05 * k as Real).unwrap();
+            candidates.push(hung);
+        }
+        // The body over the hook, and the hook through the mug's air beside it.
+        let hung = candidates[0];
+        for lift in [0.03, 0.05] {
+            let body = hung.rotation * Vec3::new(-0.05, 0.0, lift);
+            candidates.insert(0, pose(hung.rotation, hung.translation + body));
+        }
+        let free: Vec<bool> = candidates
+            .iter()
+            .map(|p| !model.overlaps(p, &rack, params.tolerance))
+            .collect();
+        assert!(free.iter().all(|&f| f), "{free:?}");
+        assert!(candidates.iter().filter(|p| threads(p)).count() == 3);
+        let mut by_c_gdc = score_only(&model, &candidates, &rack, -Vec3::Z, &params);
+        rank(&mut by_c_gdc);
+        assert!(
+            !threads(&by_c_gdc[0].pose),
+            "C_GDC alone should prefer the body over the hook"
+        );
+        let ranked = score_only(&model, &candidates, &rack, -Vec3::Z, &params);
+        assert!(
+            ranked[..3].iter().all(|s| threads(&s.pose)),
+            "{:?}",
+            ranked.iter().map(|s| s.index).collect::<Vec<_>>()
+        );
+        // Deterministic: the same candidates give the same order.
+        let again = score_only(&model, &candidates, &rack, -Vec3::Z, &params);
+        assert_eq!(ranked, again);
+    }
+
+    /// A hidden handle's candidates resting with the rod on the top of the
+    /// opening (where the demonstrations hang a mug) sink the rod into the
+    /// true tube; GDC, which sees only the body, calls them free. Settling on
+    /// the crossings' mode and lifting the mug puts the rod back in the
+    /// opening: judged by the exact mesh, the top answer is free and threaded.
+    #[test]
+    fn a_hidden_handle_resting_on_the_rod_is_lifted_into_the_opening() {
+        let (mug, rack) = fixture();
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(6))
+            .into_iter()
+            .filter(|p| p.x < 0.0)
+            .collect();
+        let model = MugModel::completed(&cloud, 0.001).unwrap();
+        let exact = MugModel::known(&mug);
+        let params = GdcParams::default();
+        let clearance = mug.meta.handle_opening.unwrap().clearance;
+        let threads = |p: &Pose| hook_through_handle(&mug, p, &rack, 0, &Pose::IDENTITY);
+        let resting: Vec<Pose> = [
+            (HangSide::Left, 0.0),
+            (HangSide::Right, 0.001),
+            (HangSide::Left, -0.001),
+        ]
+        .into_iter()
+        .enumerate()
+        .map(|(k, (side, jitter))| {
+            let hung = hang_pose(&mug, &rack, 0, side, 0.45 + 0.05 * k as Real).unwrap();
+            pose(hung.rotation, hung.translation - Vec3::Z * (clearance + jitter))
+        })
+        .collect();
+        for p in &resting {
+            assert!(threads(p) && exact.overlaps(p, &rack, params.tolerance));
+            assert!(!model.overlaps(p, &rack, params.tolerance));
+        }
+        let out = correct_and_rank(&model, &resting, &rack, -Vec3::Z, &params, 3, None).unwrap();
+        let top = out[0].pose;
+        assert!(!out[0].overlap);
+        assert!(threads(&top), "off the hook");
+        assert!(
+            !exact.overlaps(&top, &rack, params.tolerance),
+            "the exact mesh still overlaps by {} m",
+            exact.penetration(&top, &rack)
         );
     }
 

@@ -48,6 +48,8 @@ enum Racks {
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Split {
+    /// Training mugs: where a choice of the method is calibrated.
+    Train,
     Unseen,
     OutOfFamily,
 }
@@ -68,6 +70,10 @@ struct Args {
     assets: PathBuf,
     #[arg(long, default_value = "assets/weights")]
     models: PathBuf,
+    /// Run only the trials whose view hides the handle (the same trials, and
+    /// seeds, as a full run's "handle hidden" block).
+    #[arg(long)]
+    hidden_only: bool,
 }
 
 /// One trial's outcome, unknown mug and exact mesh.
@@ -114,6 +120,7 @@ fn main() -> Result<()> {
     }
     let p = Pipeline::load(cfg, &Device::flex()).with_context(|| format!("loading {}", weights.display()))?;
     let split = match a.split {
+        Split::Train => MugSplit::Train,
         Split::Unseen => MugSplit::Unseen,
         Split::OutOfFamily => MugSplit::OutOfFamily,
     };
@@ -133,7 +140,7 @@ fn main() -> Result<()> {
     eprintln!("{} trials …", jobs.len());
     let rows: Vec<Row> = jobs
         .par_iter()
-        .map(|&(mug, rack, h, seed)| trial(&p, mug, rack, h, seed))
+        .filter_map(|&(mug, rack, h, seed)| trial(&p, mug, rack, h, seed, a.hidden_only))
         .collect();
     for seen in [true, false] {
         let r: Vec<&Row> = rows.iter().filter(|r| r.seen == seen).collect();
@@ -152,7 +159,7 @@ fn naming(rack: &Rack, h: usize) -> String {
         .unwrap_or_else(|| lhgd_engine::language::sentence(&rack.hooks[h].label))
 }
 
-fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
+fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, hidden_only: bool) -> Option<Row> {
     let opts = CloudOptions {
         noise_std: 0.001,
         single_view: 1.0,
@@ -167,6 +174,9 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
         .iter()
         .map(|&q| truth.inverse_transform_point(q))
         .collect();
+    if hidden_only && handle_seen(mug, &local) {
+        return None;
+    }
     let mut q = GoalQuery {
         rack: rack.meta.id.clone(),
         rack_pose: scene.rack_pose,
@@ -215,7 +225,7 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
         let (th, d) = judge(&compose(&k.candidates[0].delta, &truth));
         row.ok_known = th && d <= OVERLAP_TOL;
     }
-    let Ok(answer) = unknown else { return row };
+    let Ok(answer) = unknown else { return Some(row) };
     let goals: Vec<Pose> = answer
         .candidates
         .iter()
@@ -278,7 +288,7 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64) -> Row {
             row.model_depth = completed.as_ref().map_or(-1.0, |c| c.depth(at));
         }
     }
-    row
+    Some(row)
 }
 
 fn segment_distance(p: Vec3, a: Vec3, b: Vec3) -> Real {

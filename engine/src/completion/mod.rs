@@ -854,6 +854,36 @@ impl CompletedMug {
         shifts
     }
 
+    /// Where a hook's centreline (given mug frame) crosses the plane the
+    /// handle's loop lies in (y = 0 of the model's frame) on the handle's
+    /// side (x > 0), as (x, z) in the model's frame, and its distance from
+    /// the body's axis segment: of several crossings, the nearest. `None`
+    /// when it crosses there nowhere. Asks nothing of the handle, so it
+    /// speaks for a view that hid it (`gdc::agreement`).
+    pub fn handle_plane_crossing(
+        &self,
+        centreline: impl IntoIterator<Item = Vec3>,
+    ) -> Option<(Real, Real, Real)> {
+        let (lo, hi) = (self.lo.z, self.hi.z);
+        let from_axis = |x: Real, z: Real| x.hypot((lo - z).max(z - hi).max(0.0));
+        let mut best: Option<(Real, Real, Real)> = None;
+        let mut prev: Option<Vec3> = None;
+        for p in centreline.into_iter().map(|p| self.to_local.transform_point(p)) {
+            if let Some(a) = prev
+                && (a.y <= 0.0) != (p.y <= 0.0)
+            {
+                let t = a.y / (a.y - p.y);
+                let c = a + (p - a) * t;
+                let d = from_axis(c.x, c.z);
+                if c.x > 0.0 && best.is_none_or(|b| d < b.2) {
+                    best = Some((c.x, c.z, d));
+                }
+            }
+            prev = Some(p);
+        }
+        best
+    }
+
     /// How far a hook's centreline (given mug frame) crosses the handle's
     /// plane from the opening (m, see [`Self::centring_shifts`]), and the
     /// centreline's unit direction there (given mug frame).
