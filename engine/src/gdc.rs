@@ -1416,6 +1416,17 @@ mod tests {
         );
     }
 
+    /// The fixture's mug completed from its back half only (x < 0 of its
+    /// frame): no point of the handle.
+    fn seen_from_behind(mug: &Mug) -> MugModel {
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(6))
+            .into_iter()
+            .filter(|p| p.x < 0.0)
+            .collect();
+        MugModel::completed(&cloud, 0.001).unwrap()
+    }
+
     /// A view from behind hides the handle: the completed model is the body
     /// alone, and C_GDC prefers the poses whose body sits over the hook. The
     /// candidates that agree on where the hook crosses the handle's plane —
@@ -1423,12 +1434,7 @@ mod tests {
     #[test]
     fn a_hidden_handle_ranks_the_agreeing_candidates_before_c_gdc() {
         let (mug, rack) = fixture();
-        let cloud: Vec<Vec3> = mug
-            .sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(6))
-            .into_iter()
-            .filter(|p| p.x < 0.0)
-            .collect();
-        let model = MugModel::completed(&cloud, 0.001).unwrap();
+        let model = seen_from_behind(&mug);
         let MugModel::Completed { mug: completed, .. } = &model else {
             unreachable!()
         };
@@ -1480,12 +1486,7 @@ mod tests {
     #[test]
     fn a_hidden_handle_resting_on_the_rod_is_lifted_into_the_opening() {
         let (mug, rack) = fixture();
-        let cloud: Vec<Vec3> = mug
-            .sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(6))
-            .into_iter()
-            .filter(|p| p.x < 0.0)
-            .collect();
-        let model = MugModel::completed(&cloud, 0.001).unwrap();
+        let model = seen_from_behind(&mug);
         let exact = MugModel::known(&mug);
         let params = GdcParams::default();
         let clearance = mug.meta.handle_opening.unwrap().clearance;
