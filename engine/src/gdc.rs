@@ -765,13 +765,19 @@ pub fn correct_and_rank(
 /// one, and a view that hides the handle models none (the
 /// `completion::opening` docs).
 pub fn rank(scored: &mut [Scored]) {
-    scored.sort_by(|a, b| {
-        a.overlap
-            .cmp(&b.overlap)
-            .then((a.threaded != Some(true)).cmp(&(b.threaded != Some(true))))
-            .then(b.c_gdc.total_cmp(&a.c_gdc))
-            .then(a.index.cmp(&b.index))
-    });
+    scored.sort_by(|a, b| ranked_before((a, 0.0), (b, 0.0)));
+}
+
+/// The ranking's order of two candidates with their agreement
+/// ([`agreement`]; equal for all where it is not asked): free, threaded,
+/// agreement, C_GDC descending, original order.
+fn ranked_before((a, ga): (&Scored, Real), (b, gb): (&Scored, Real)) -> std::cmp::Ordering {
+    a.overlap
+        .cmp(&b.overlap)
+        .then((a.threaded != Some(true)).cmp(&(b.threaded != Some(true))))
+        .then(gb.total_cmp(&ga))
+        .then(b.c_gdc.total_cmp(&a.c_gdc))
+        .then(a.index.cmp(&b.index))
 }
 
 /// [`rank`], except for a completed mug whose cloud hid the handle
@@ -794,14 +800,7 @@ pub fn rank_for(model: &MugModel, rack: &Rack, scored: &mut [Scored]) {
         .into_iter()
         .zip(scored.iter().copied())
         .collect();
-    keyed.sort_by(|(ga, a), (gb, b)| {
-        a.overlap
-            .cmp(&b.overlap)
-            .then((a.threaded != Some(true)).cmp(&(b.threaded != Some(true))))
-            .then(gb.total_cmp(ga))
-            .then(b.c_gdc.total_cmp(&a.c_gdc))
-            .then(a.index.cmp(&b.index))
-    });
+    keyed.sort_by(|(ga, a), (gb, b)| ranked_before((a, *ga), (b, *gb)));
     for (slot, (_, s)) in scored.iter_mut().zip(keyed) {
         *slot = s;
     }

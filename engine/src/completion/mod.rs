@@ -866,20 +866,13 @@ impl CompletedMug {
     ) -> Option<(Real, Real, Real)> {
         let (lo, hi) = (self.lo.z, self.hi.z);
         let from_axis = |x: Real, z: Real| x.hypot((lo - z).max(z - hi).max(0.0));
+        let line = centreline.into_iter().map(|p| self.to_local.transform_point(p));
         let mut best: Option<(Real, Real, Real)> = None;
-        let mut prev: Option<Vec3> = None;
-        for p in centreline.into_iter().map(|p| self.to_local.transform_point(p)) {
-            if let Some(a) = prev
-                && (a.y <= 0.0) != (p.y <= 0.0)
-            {
-                let t = a.y / (a.y - p.y);
-                let c = a + (p - a) * t;
-                let d = from_axis(c.x, c.z);
-                if c.x > 0.0 && best.is_none_or(|b| d < b.2) {
-                    best = Some((c.x, c.z, d));
-                }
+        for (c, _) in opening::plane_crossings(line, 0.0) {
+            let d = from_axis(c.x, c.z);
+            if c.x > 0.0 && best.is_none_or(|b| d < b.2) {
+                best = Some((c.x, c.z, d));
             }
-            prev = Some(p);
         }
         best
     }

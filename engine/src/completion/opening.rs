@@ -125,21 +125,13 @@ impl Opening {
         line: impl IntoIterator<Item = Vec3>,
     ) -> Option<(Vec3, Real, Vec3)> {
         let mut best: Option<(Vec3, Real, Vec3)> = None;
-        let mut prev: Option<Vec3> = None;
-        for b in line {
-            if let Some(a) = prev {
-                let (da, db) = (a.y - self.y0, b.y - self.y0);
-                if (da > 0.0) != (db > 0.0) && da != db {
-                    let q = a + (b - a) * (da / (da - db));
-                    let q = Vec3::new(q.x, self.y0, q.z);
-                    if let Some((_, d)) = self.nearest_cell(q, |_| true)
-                        && best.is_none_or(|(_, b, _)| d < b)
-                    {
-                        best = Some((q, d, (b - a).normalize()));
-                    }
-                }
+        for (q, segment) in plane_crossings(line, self.y0) {
+            let q = Vec3::new(q.x, self.y0, q.z);
+            if let Some((_, d)) = self.nearest_cell(q, |_| true)
+                && best.is_none_or(|(_, b, _)| d < b)
+            {
+                best = Some((q, d, segment.normalize()));
             }
-            prev = Some(b);
         }
         best
     }
@@ -164,21 +156,25 @@ impl Opening {
     /// How many times the polyline (model frame) crosses the loop's plane
     /// inside the opening.
     pub(crate) fn crossings(&self, line: impl IntoIterator<Item = Vec3>) -> usize {
-        let mut count = 0;
-        let mut prev: Option<Vec3> = None;
-        for b in line {
-            if let Some(a) = prev {
-                let (da, db) = (a.y - self.y0, b.y - self.y0);
-                if (da > 0.0) != (db > 0.0) && da != db {
-                    let t = da / (da - db);
-                    let q = a + (b - a) * t;
-                    count += self.contains(q.x, q.z) as usize;
-                }
-            }
-            prev = Some(b);
-        }
-        count
+        plane_crossings(line, self.y0)
+            .filter(|(q, _)| self.contains(q.x, q.z))
+            .count()
     }
+}
+
+/// Where the polyline crosses the plane y = `y0`: per segment that crosses
+/// it, the crossing point (on the plane up to rounding) and the segment's
+/// vector.
+pub(crate) fn plane_crossings(
+    line: impl IntoIterator<Item = Vec3>,
+    y0: Real,
+) -> impl Iterator<Item = (Vec3, Vec3)> {
+    let mut prev: Option<Vec3> = None;
+    line.into_iter().filter_map(move |b| {
+        let a = prev.replace(b)?;
+        let (da, db) = (a.y - y0, b.y - y0);
+        ((da > 0.0) != (db > 0.0) && da != db).then(|| (a + (b - a) * (da / (da - db)), b - a))
+    })
 }
 
 /// Per cell (row-major): for an enclosed cell, the distance (m) from its
