@@ -181,53 +181,160 @@ pub(crate) fn plane_crossings(
 /// centre to the near side of the nearest blocked cell; 0 elsewhere. Only
 /// blocked cells touching the opening (8-neighbours of an enclosed cell) are
 /// asked: the loop that encloses it is where a rod through it meets
-/// material first.
+/// material first. The nearest is found by an exact squared-distance
+/// transform of the grid (linear in its cells, [`squared_distance_1d`] along
+/// the rows, then the columns): asking every rim cell for every enclosed one
+/// cost their product, minutes on a loop completed centimetres wide.
 fn room_of_cells(inside: &[bool], free: &[bool], nx: usize, nz: usize) -> Vec<Real> {
-    let at = |c: usize| ((c % nx) as isize, (c / nx) as isize);
-    let mut rim: Vec<(isize, isize)> = Vec::new();
-    let mut seen = vec![false; nx * nz];
-    for c in (0..nx * nz).filter(|&c| inside[c]) {
-        let (i, k) = at(c);
-        for (di, dk) in [
-            (-1, -1),
-            (0, -1),
-            (1, -1),
-            (-1, 0),
-            (1, 0),
-            (-1, 1),
-            (0, 1),
-            (1, 1),
-        ] {
-            let (a, b) = (i + di, k + dk);
-            if a < 0 || b < 0 || a >= nx as isize || b >= nz as isize {
-                continue;
-            }
-            let n = b as usize * nx + a as usize;
-            if !free[n] && !seen[n] {
-                seen[n] = true;
-                rim.push((a, b));
-            }
-        }
+    let rim = rim_cells(inside, free, nx, nz);
+    if !rim.iter().any(|&r| r) {
+        return vec![0.0; nx * nz];
     }
+    let d2 = squared_distance_to(&rim, nx, nz);
     (0..nx * nz)
         .map(|c| {
             if !inside[c] {
                 return 0.0;
             }
-            let (i, k) = at(c);
-            let d2 = rim
-                .iter()
-                .map(|&(a, b)| (a - i).pow(2) + (b - k).pow(2))
-                .min()
-                .map_or(0.0, |d2| d2 as Real);
-            (d2.sqrt() - 0.5).max(0.0) * CELL
+            ((d2[c] as Real).sqrt() - 0.5).max(0.0) * CELL
         })
         .collect()
+}
+
+/// The blocked cells that touch an enclosed cell (8-neighbours).
+fn rim_cells(inside: &[bool], free: &[bool], nx: usize, nz: usize) -> Vec<bool> {
+    let mut rim = vec![false; nx * nz];
+    for c in (0..nx * nz).filter(|&c| inside[c]) {
+        let (i, k) = ((c % nx) as isize, (c / nx) as isize);
+        for dk in -1..=1 {
+            for di in -1..=1 {
+                let (a, b) = (i + di, k + dk);
+                if a < 0 || b < 0 || a >= nx as isize || b >= nz as isize {
+                    continue;
+                }
+                let n = b as usize * nx + a as usize;
+                rim[n] |= !free[n];
+            }
+        }
+    }
+    rim
+}
+
+/// Per cell: the squared distance (in cells²) to the nearest marked cell
+/// (Felzenszwalb and Huttenlocher's separable transform; exact on the
+/// grid, integers held in f64).
+fn squared_distance_to(marked: &[bool], nx: usize, nz: usize) -> Vec<f64> {
+    let mut d: Vec<f64> = marked.iter().map(|&m| if m { 0.0 } else { FAR }).collect();
+    let mut line = Vec::with_capacity(nx.max(nz));
+    for k in 0..nz {
+        line.clear();
+        line.extend_from_slice(&d[k * nx..(k + 1) * nx]);
+        let out = squared_distance_1d(&line);
+        d[k * nx..(k + 1) * nx].copy_from_slice(&out);
+    }
+    for i in 0..nx {
+        line.clear();
+        line.extend((0..nz).map(|k| d[k * nx + i]));
+        for (k, v) in squared_distance_1d(&line).into_iter().enumerate() {
+            d[k * nx + i] = v;
+        }
+    }
+    d
+}
+
+/// "No marked cell on this line yet": larger than any squared distance on a
+/// grid, small enough that sums of two stay exact in f64.
+const FAR: f64 = 1e15;
+
+/// min over p of ((q − p)² + f[p]) for every q: the lower envelope of the
+/// parabolas rooted at each p.
+fn squared_distance_1d(f: &[f64]) -> Vec<f64> {
+    let n = f.len();
+    let mut out = vec![0.0; n];
+    if n == 0 {
+        return out;
+    }
+    let mut roots = vec![0usize; n];
+    let mut bounds = vec![0.0f64; n + 1];
+    let mut k = 0;
+    bounds[0] = f64::NEG_INFINITY;
+    bounds[1] = f64::INFINITY;
+    let cross = |q: usize, p: usize| {
+        let (q, p) = (q as f64, p as f64);
+        ((f[q as usize] + q * q) - (f[p as usize] + p * p)) / (2.0 * q - 2.0 * p)
+    };
+    for q in 1..n {
+        let mut s = cross(q, roots[k]);
+        while s <= bounds[k] {
+            k -= 1;
+            s = cross(q, roots[k]);
+        }
+        k += 1;
+        roots[k] = q;
+        bounds[k] = s;
+        bounds[k + 1] = f64::INFINITY;
+    }
+    k = 0;
+    for (q, o) in out.iter_mut().enumerate() {
+        while bounds[k + 1] < q as f64 {
+            k += 1;
+        }
+        let d = q as f64 - roots[k] as f64;
+        *o = d * d + f[roots[k]];
+    }
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`room_of_cells`] as first written: every rim cell asked for every
+    /// enclosed one.
+    fn room_by_asking_every_rim_cell(inside: &[bool], free: &[bool], nx: usize, nz: usize) -> Vec<Real> {
+        let rim = rim_cells(inside, free, nx, nz);
+        let sites: Vec<(isize, isize)> = (0..nx * nz)
+            .filter(|&c| rim[c])
+            .map(|c| ((c % nx) as isize, (c / nx) as isize))
+            .collect();
+        (0..nx * nz)
+            .map(|c| {
+                if !inside[c] {
+                    return 0.0;
+                }
+                let (i, k) = ((c % nx) as isize, (c / nx) as isize);
+                let d2 = sites
+                    .iter()
+                    .map(|&(a, b)| (a - i).pow(2) + (b - k).pow(2))
+                    .min()
+                    .map_or(0.0, |d2| d2 as Real);
+                (d2.sqrt() - 0.5).max(0.0) * CELL
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_distance_transform_gives_every_cell_the_room_asking_every_rim_cell_gives() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for (nx, nz, blocked) in [
+            (1, 1, 0.0),
+            (7, 1, 0.3),
+            (1, 9, 0.3),
+            (23, 17, 0.2),
+            (40, 55, 0.05),
+            (31, 29, 0.6),
+        ] {
+            let free: Vec<bool> = (0..nx * nz).map(|_| rng.random::<f64>() >= blocked).collect();
+            let inside: Vec<bool> = free.iter().map(|&f| f && rng.random::<f64>() < 0.7).collect();
+            let fast = room_of_cells(&inside, &free, nx, nz);
+            let slow = room_by_asking_every_rim_cell(&inside, &free, nx, nz);
+            assert_eq!(
+                fast.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                slow.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "{nx} × {nz}"
+            );
+        }
+    }
     use crate::scene::library::generate_mug;
     use crate::scene::mug::MugSplit;
     use rand::{RngExt, SeedableRng};
