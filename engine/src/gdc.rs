@@ -74,8 +74,10 @@ pub struct GdcParams {
     /// on unseen instances).
     pub unknown_mug_margin: Real,
     /// Refit an unknown mug's body axis to its wall before completing it
-    /// (`completion::refit`): right for a frame that is estimated or measured
-    /// (a few degrees / millimetres off); `false` trusts a frame known exactly.
+    /// (`completion::refit`), and the handle plane's turn about that axis
+    /// with the handle's loop (`completion::param_loop`): right for a frame
+    /// that is estimated or measured (a few degrees / millimetres off);
+    /// `false` trusts a frame known exactly.
     pub unknown_mug_refit_axis: bool,
 }
 

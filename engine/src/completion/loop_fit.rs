@@ -63,6 +63,9 @@ pub(super) struct LoopFit {
     /// The loop plane's offset from the frame's y = 0 the fit found (m);
     /// this spline fits none (0).
     pub plane_offset: Real,
+    /// The plane's turn about +z the fit found (rad; [`super::param_loop`]
+    /// fits it when asked; this spline fits none, 0).
+    pub yaw: Real,
 }
 
 /// Clamped uniform cubic B-spline basis: the 4 non-zero weights at `t ∈ [0, 1]`
@@ -328,6 +331,7 @@ pub(super) fn fit(
         centres,
         rho,
         plane_offset: 0.0,
+        yaw: 0.0,
     })
 }
 

@@ -33,7 +33,13 @@
 //!
 //! The frame it is given is never exact (estimated from the same cloud, or
 //! measured by the user's perception), so the body's axis is first refitted
-//! to the wall's points ([`refit`]) and the model built about it.
+//! to the wall's points ([`refit`]) and the model built about it; and the
+//! handle's plane may be turned about that axis — the frame's +x missing the
+//! handle by degrees — so [`param_loop`] fits the plane's turn with the loop,
+//! and when it is turned the model is built again in the frame whose +x
+//! points along it (the slab, the opening and the network all take +x for
+//! the handle's direction: on training mugs a frame turned by 6° lost a
+//! quarter of the trials a true one won).
 //!
 //! Flying pixels (isolated points far off the surface) would put a tube across
 //! the opening, so a point counts only with [`MIN_NEIGHBOURS`] others within
@@ -63,6 +69,8 @@ pub const HANDLE_SEEN_POINTS: usize = 10;
 const BIN: Real = 0.004;
 /// Footprint grid of the handle (m).
 const CELL: Real = 0.001;
+/// The most cells the handle's footprint spans along x or z (25 cm).
+const MAX_FOOTPRINT_CELLS: usize = 250;
 
 /// How many room levels, 1 mm apart, [`CompletedMug::centring_shifts`] offers.
 pub const CENTRING_ROOM_STEPS: usize = 4;
@@ -109,6 +117,10 @@ struct HandleSlab {
     half_width: Real,
     /// The loop's plane is y = `y0` ([`param_loop`] fits it; 0 otherwise).
     y0: Real,
+    /// The plane's turn about +z the loop's fit found (rad; 0 unless asked
+    /// for): the slab is built unturned, and a turn of [`YAW_REBUILD`] or
+    /// more has the model built again in the turned frame.
+    yaw: Real,
 }
 
 impl HandleSlab {
@@ -426,6 +438,9 @@ fn quantile(v: &mut [Real], q: Real) -> Option<Real> {
     Some(*v.select_nth_unstable_by(at, Real::total_cmp).1)
 }
 
+/// A fitted turn of the handle's plane smaller than this (rad) is left in
+/// the loop's fit; a larger one turns the frame and the model is built again.
+const YAW_REBUILD: Real = 0.01;
 impl CompletedMug {
     /// Complete the mug seen as `cloud` (mug frame); `margin` (m) grows the
     /// model everywhere. Returns `None` when fewer than 16 points survive
@@ -475,6 +490,31 @@ impl CompletedMug {
             Pose::IDENTITY
         };
         let pts: Vec<Vec3> = pts.iter().map(|p| axis.inverse_transform_point(*p)).collect();
+        // The handle's plane may be turned about the axis (the frame's +x
+        // missing the handle by degrees): the loop's fit finds the turn
+        // ([`param_loop`]), and the model is built again in the frame whose
+        // +x points along the plane.
+        let (mug, yaw) = Self::shape(&pts, axis, margin, fit_loop, refit)?;
+        let Some(yaw) = yaw else { return Some(mug) };
+        let turn = Pose::from_parts(Vec3::ZERO, crate::geometry::Rot::from_rotation_z(yaw));
+        let turned: Vec<Vec3> = pts.iter().map(|p| turn.inverse_transform_point(*p)).collect();
+        let frame = crate::geometry::compose(&axis, &turn);
+        Some(Self::shape(&turned, frame, margin, fit_loop, false).map_or(mug, |m| m.0))
+    }
+
+    /// The model of the points `pts`, given in the frame `axis` (the given
+    /// frame's map to it is `axis.inverse()`), and, with `fit_yaw`, the turn
+    /// about +z of the handle's plane the loop's fit found, when it is at
+    /// least [`YAW_REBUILD`].
+    fn shape(
+        pts: &[Vec3],
+        axis: Pose,
+        margin: Real,
+        fit_loop: bool,
+        fit_yaw: bool,
+    ) -> Option<(CompletedMug, Option<Real>)> {
+        let sector = HANDLE_SECTOR_DEG.to_radians();
+        let in_sector = |p: &Vec3| p.y.atan2(p.x).abs() <= sector;
         // Body points: outside the handle's sector, or farther from the plane
         // y = 0 than any handle tube reaches (the body is round, so they
         // inform its radius as well as any).
@@ -485,7 +525,7 @@ impl CompletedMug {
             .collect();
         if body.len() < 16 {
             // A view that shows only the handle's side: every point informs the body.
-            body = pts.clone();
+            body = pts.to_vec();
         }
         // Rim: the highest body points (a robust maximum).
         let mut hs: Vec<Real> = body.iter().map(|p| p.z).collect();
@@ -582,6 +622,7 @@ impl CompletedMug {
             margin,
             pivot.filter(|_| fit_loop),
             fit_loop.then_some(&wall as &dyn Fn(f64) -> f64),
+            fit_yaw,
         );
         let r_max = radius.iter().copied().fold(0.0, Real::max);
         let mut lo = Vec3::new(-r_max, -r_max, -margin);
@@ -609,7 +650,12 @@ impl CompletedMug {
         };
         mug.interior = interior::InteriorCells::new(&mug);
         mug.opening = opening::Opening::of(&mug);
-        Some(mug)
+        let yaw = mug
+            .handle
+            .as_ref()
+            .map(|h| h.yaw)
+            .filter(|y| y.abs() >= YAW_REBUILD);
+        Some((mug, yaw))
     }
 
     fn handle_slab(
@@ -619,6 +665,7 @@ impl CompletedMug {
         margin: Real,
         loop_pivot: Option<(Real, Real)>,
         wall: Option<&dyn Fn(f64) -> f64>,
+        fit_yaw: bool,
     ) -> Option<HandleSlab> {
         if points.len() < 3 {
             return None;
@@ -696,11 +743,11 @@ impl CompletedMug {
         // The whole loop from a few parameters where it explains the points
         // (it models the parts the view missed, and the plane's offset);
         // else one spline through them; else the per-point centres.
-        let whole = wall.and_then(|w| param_loop::fit(points, rho, RHO_RANGE, w));
+        let whole = wall.and_then(|w| param_loop::fit(points, rho, RHO_RANGE, w, fit_yaw));
         let spline = || loop_pivot.and_then(|pivot| loop_fit::fit(points, &centres, rho, RHO_RANGE, pivot));
-        let (centres, rho, y0) = match whole.or_else(spline) {
-            Some(fit) => (fit.centres, fit.rho, fit.plane_offset),
-            None => (centres, rho, 0.0),
+        let (centres, rho, y0, yaw) = match whole.or_else(spline) {
+            Some(fit) => (fit.centres, fit.rho, fit.plane_offset, fit.yaw),
+            None => (centres, rho, 0.0, 0.0),
         };
         let r = rho + margin;
         let (mut x0, mut z0, mut x1, mut z1) = (
@@ -718,6 +765,12 @@ impl CompletedMug {
         let (x0, z0) = (x0 - CELL, z0 - CELL);
         let nx = ((x1 - x0) / CELL).ceil() as usize + 2;
         let nz = ((z1 - z0) / CELL).ceil() as usize + 2;
+        // No mug's handle spans a footprint this large; points that would
+        // (a cloud that is no mug, or not in its frame) model no handle, and
+        // the footprint's and the opening's cost stays bounded.
+        if nx > MAX_FOOTPRINT_CELLS || nz > MAX_FOOTPRINT_CELLS {
+            return None;
+        }
         // Each cell keeps its VOTES deepest disk depths; the footprint's depth
         // is the last of them, so one noisy point cannot push the boundary.
         let votes = VOTES;
@@ -757,6 +810,7 @@ impl CompletedMug {
             nbx,
             half_width: rho + margin,
             y0,
+            yaw,
         })
     }
 
@@ -1043,6 +1097,64 @@ mod tests {
         assert_eq!(trusted.to_local(), Pose::IDENTITY);
     }
 
+    /// The handle's direction (°, about +z) the completed model of a
+    /// training mug's cloud uses, the cloud seen from the side `keep` accepts
+    /// and given in a frame turned by `turn_deg` about the body axis.
+    fn handle_direction_used(keep: fn(&Vec3) -> bool, turn_deg: Real) -> Real {
+        let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 3).unwrap();
+        let turn = crate::geometry::Rot::from_rotation_z(turn_deg.to_radians());
+        let cloud: Vec<Vec3> = mug
+            .sample_cloud(3000, &mut ChaCha8Rng::seed_from_u64(8))
+            .into_iter()
+            .filter(keep)
+            .map(|p| turn.inverse() * p)
+            .collect();
+        let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+        assert!(m.handle_seen());
+        let x = m.to_local().inverse().rotation * Vec3::X;
+        x.y.atan2(x.x).to_degrees()
+    }
+
+    /// A frame whose handle direction is off (an estimated pose, a user's
+    /// tracker) is turned onto the handle's plane — from a view of one side,
+    /// which shows one face of the tube, as from the whole surface — and an
+    /// exact frame stays as it is.
+    #[test]
+    fn a_frame_turned_about_the_axis_is_turned_back_onto_the_handle() {
+        let whole: fn(&Vec3) -> bool = |_| true;
+        let one_side: fn(&Vec3) -> bool = |p| p.y > -0.002;
+        for (keep, side) in [(whole, "whole surface"), (one_side, "one side")] {
+            for turn in [-5.0, -2.5, 0.0, 2.5, 5.0] {
+                let used = handle_direction_used(keep, turn);
+                assert!(
+                    (used + turn).abs() < 1.5,
+                    "{side}, frame turned {turn}°: the model's handle points {used:.2}° from the frame's +x, the handle {:.2}°",
+                    -turn
+                );
+            }
+        }
+    }
+
+    /// Points standing out of the body far beyond any handle (a cloud that
+    /// is not one mug) model no handle: the footprint's cost is bounded.
+    #[test]
+    fn a_handle_footprint_larger_than_any_mug_models_no_handle() {
+        let mug = crate::scene::library::generate_mug(2024, crate::scene::mug::MugSplit::Train, 0).unwrap();
+        let mut cloud = mug.sample_cloud(2000, &mut ChaCha8Rng::seed_from_u64(1));
+        assert!(CompletedMug::from_cloud(&cloud, 0.001).unwrap().has_handle());
+        for i in 0..400 {
+            for dz in [0.0, 0.002] {
+                cloud.push(Vec3::new(
+                    0.08 + 0.001 * i as Real,
+                    0.001 * (i % 3) as Real,
+                    0.05 + dz,
+                ));
+            }
+        }
+        let m = CompletedMug::from_cloud(&cloud, 0.001).unwrap();
+        assert!(!m.has_handle(), "a 40 cm strip was modelled as a handle");
+    }
+
     #[test]
     fn a_rebased_model_gives_each_point_the_depth_it_had() {
         let (mug, shift, cloud) = cloud_off_the_axis();
@@ -1178,6 +1290,7 @@ mod tests {
             nbx,
             half_width: r,
             y0: 0.0,
+            yaw: 0.0,
         }
     }
 

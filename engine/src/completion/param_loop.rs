@@ -15,7 +15,10 @@
 //!   down (`skew`, a power on the loop parameter) and whether its lower half
 //!   leans back toward the body (`lean`);
 //! - the tube's radius ρ;
-//! - the offset y0 of the loop's plane from the frame's y = 0.
+//! - the offset y0 of the loop's plane from the frame's y = 0;
+//! - when asked, the plane's turn about the body's axis (yaw): the frame the
+//!   model is built in comes from the request (an estimate, a user's
+//!   tracker), and its +x may miss the handle by degrees.
 //!
 //! At loop parameter s ∈ [0, 1] (0 at the upper attachment), with
 //! a = π·s^skew and c = cos a, the centreline is z = z_mid + h·sign(c)|c|^pz
@@ -48,9 +51,10 @@ use crate::geometry::{Real, Vec3};
 
 use super::loop_fit::LoopFit;
 
-/// Parameters: z_top, z_bot, reach, ln px, ln pz, ln skew, lean, ρ, and
-/// the loop plane's offset y0 from the frame's y = 0.
-const NP: usize = 9;
+/// Parameters: z_top, z_bot, reach, ln px, ln pz, ln skew, lean, ρ, the
+/// loop plane's offset y0 from the frame's y = 0, and its turn about +z (rad;
+/// held at 0 unless the fit is asked for it).
+const NP: usize = 10;
 type Params = SVector<f64, NP>;
 
 /// How far inside the body's outer surface the loop's ends are anchored (m).
@@ -79,11 +83,20 @@ const MIN_INLIERS: f64 = 0.8;
 /// plane's offset is fitted here.
 const RHO_PRIOR_WEIGHT: f64 = 1.0;
 const MAX_RHO_CHANGE: f64 = 0.003;
+/// The largest move from the start's ρ accepted when the plane may turn:
+/// that start reads the points' distances from the unturned plane, which a
+/// turn of the frame by 8° widens by 4–6 mm.
+const MAX_RHO_CHANGE_TURNED: f64 = 0.007;
 /// Weight of the prior that the loop's plane is the frame's y = 0: an offset
 /// of 2 mm costs as much as two points 1 mm off (m² per m²). Points on the
 /// tube's side and on its front or back pin the offset; a side alone leaves
 /// it to this prior.
 const PLANE_PRIOR_WEIGHT: f64 = 0.5;
+/// Weight of the prior that the plane's turn is 0 when it is fitted (m² per
+/// rad²): 5° costs as much as two points 1 mm off.
+const YAW_PRIOR_WEIGHT: f64 = 2.5e-4;
+/// Largest turn fitted (rad).
+const YAW_RANGE: f64 = 0.35;
 /// Weight of the prior that the shape is a plain half-ellipse (m² per unit
 /// of log²): a factor e in an exponent or the skew costs as much as twenty
 /// points 1 mm off. It decides only what the points leave open.
@@ -189,19 +202,33 @@ struct Residual {
     /// d / √(d² + (y − y0)²) and (y − y0) / √(d² + (y − y0)²).
     share: f64,
     lift: f64,
+    /// The point's x and y in the plane's frame (turned by the yaw).
+    turned: [f64; 2],
 }
 
 /// Every point's [`Residual`] and the total cost (Huber plus the priors).
-fn residuals(shape: &Loop, p: &Params, q: &[[f64; 2]], y: &[f64], rho0: f64) -> (Vec<Residual>, f64) {
+fn residuals(
+    shape: &Loop,
+    p: &Params,
+    q: &[[f64; 2]],
+    y: &[f64],
+    rho0: f64,
+    fit_yaw: bool,
+) -> (Vec<Residual>, f64) {
     let line = shape.polyline(p);
+    // The points in the plane's frame, turned by the fitted yaw (at 0 the
+    // same bits as given).
+    let (sin, cos) = p[9].sin_cos();
     let res: Vec<Residual> = q
         .iter()
         .zip(y)
         .map(|(q, y)| {
-            let (segment, along, c) = foot(&line, *q);
+            let (x, y) = (q[0] * cos + *y * sin, -q[0] * sin + *y * cos);
+            let q = [x, q[1]];
+            let (segment, along, c) = foot(&line, q);
             let (dx, dz) = (q[0] - c[0], q[1] - c[1]);
             let d = dx.hypot(dz);
-            let lift = *y - p[8];
+            let lift = y - p[8];
             let dist = d.hypot(lift);
             let (share, lift) = if dist > 1e-12 {
                 (d / dist, lift / dist)
@@ -215,6 +242,7 @@ fn residuals(shape: &Loop, p: &Params, q: &[[f64; 2]], y: &[f64], rho0: f64) -> 
                 dir: if d > 1e-12 { [dx / d, dz / d] } else { [0.0, 0.0] },
                 share,
                 lift,
+                turned: [x, y],
             }
         })
         .collect();
@@ -229,14 +257,19 @@ fn residuals(shape: &Loop, p: &Params, q: &[[f64; 2]], y: &[f64], rho0: f64) -> 
             }
         })
         .sum();
-    let priors: f64 = prior_rows(p, rho0).iter().map(|(_, w, r)| 0.5 * w * r * r).sum();
+    let priors: f64 = prior_rows(p, rho0, fit_yaw)
+        .iter()
+        .map(|(_, w, r)| 0.5 * w * r * r)
+        .sum();
     (res, huber + priors)
 }
 
 /// The priors' residuals, as `(parameter, weight, value)` rows.
-fn prior_rows(p: &Params, rho0: f64) -> [(usize, f64, f64); 5] {
+fn prior_rows(p: &Params, rho0: f64, fit_yaw: bool) -> [(usize, f64, f64); 6] {
     [
         (8, PLANE_PRIOR_WEIGHT, p[8]),
+        // Held: a unit weight on a zero row keeps the step's yaw at 0.
+        (9, if fit_yaw { YAW_PRIOR_WEIGHT } else { 1.0 }, p[9]),
         (7, RHO_PRIOR_WEIGHT, p[7] - rho0),
         (3, SHAPE_PRIOR_WEIGHT, p[3]),
         (4, SHAPE_PRIOR_WEIGHT, p[4]),
@@ -257,8 +290,9 @@ fn refine(
     y: &[f64],
     rho0: f64,
     iterations: usize,
+    fit_yaw: bool,
 ) -> (Params, f64) {
-    let (mut res, mut cost) = residuals(shape, &p, q, y, rho0);
+    let (mut res, mut cost) = residuals(shape, &p, q, y, rho0, fit_yaw);
     let mut lambda = 1e-3;
     for _ in 0..iterations {
         let (base, affine) = shape.vertices(&p, true);
@@ -298,10 +332,15 @@ fn refine(
             }
             row[7] = -1.0;
             row[8] = -r.lift;
+            if fit_yaw {
+                // Turning the plane by dθ moves the point's (x, y) in it by
+                // (y, −x) dθ.
+                row[9] = r.share * r.dir[0] * r.turned[1] - r.lift * r.turned[0];
+            }
             jtj += w * row * row.transpose();
             jtr += w * r.error * row;
         }
-        for (k, w, r) in prior_rows(&p, rho0) {
+        for (k, w, r) in prior_rows(&p, rho0, fit_yaw) {
             jtj[(k, k)] += w;
             jtr[k] += w * r;
         }
@@ -317,7 +356,7 @@ fn refine(
             };
             let step = chol.solve(&(-jtr));
             let next = clamp(p + step);
-            let (next_res, c) = residuals(shape, &next, q, y, rho0);
+            let (next_res, c) = residuals(shape, &next, q, y, rho0, fit_yaw);
             if c.is_finite() && c < cost {
                 let small = step.amax() < 1e-7;
                 (p, res, cost) = (next, next_res, c);
@@ -345,17 +384,20 @@ fn clamp(mut p: Params) -> Params {
     p[5] = p[5].clamp(SKEW_RANGE.0.ln(), SKEW_RANGE.1.ln());
     p[6] = p[6].clamp(LEAN_RANGE.0, LEAN_RANGE.1);
     p[2] = p[2].max(0.0);
+    p[9] = p[9].clamp(-YAW_RANGE, YAW_RANGE);
     p
 }
 
 /// Fit the loop to the handle's `points` (mug frame, handle toward +x in the
 /// plane y = 0), starting from the tube radius `rho0`; `wall(z)` is the
-/// body's outer radius at height z.
+/// body's outer radius at height z. With `fit_yaw` the plane may turn about
+/// +z ([`LoopFit::yaw`]), and the centreline is then in the turned frame.
 pub(super) fn fit(
     points: &[Vec3],
     rho0: Real,
     rho_range: (Real, Real),
     wall: &dyn Fn(f64) -> f64,
+    fit_yaw: bool,
 ) -> Option<LoopFit> {
     if points.len() < MIN_POINTS {
         return None;
@@ -397,16 +439,30 @@ pub(super) fn fit(
                 0.0,
                 rho0,
                 0.0,
+                0.0,
             ]);
-            refine(&shape, start, &q, &y, rho0, SCOUT_ITERATIONS)
+            refine(&shape, start, &q, &y, rho0, SCOUT_ITERATIONS, fit_yaw)
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
-    let (p, _) = refine(&shape, scouted, &q, &y, rho0, ITERATIONS - SCOUT_ITERATIONS);
-    let (res, _) = residuals(&shape, &p, &q, &y, rho0);
+    let (p, _) = refine(
+        &shape,
+        scouted,
+        &q,
+        &y,
+        rho0,
+        ITERATIONS - SCOUT_ITERATIONS,
+        fit_yaw,
+    );
+    let (res, _) = residuals(&shape, &p, &q, &y, rho0, fit_yaw);
     let inliers = res.iter().filter(|r| r.error.abs() <= INLIER).count();
     let rho = p[7];
     if !(rho_range.0 as f64..=rho_range.1 as f64).contains(&rho)
-        || (rho - rho0).abs() > MAX_RHO_CHANGE
+        || (rho - rho0).abs()
+            > if fit_yaw {
+                MAX_RHO_CHANGE_TURNED
+            } else {
+                MAX_RHO_CHANGE
+            }
         || (inliers as f64) < MIN_INLIERS * q.len() as f64
         || p[0] - p[1] < 2.0 * rho
         || p.iter().any(|v| !v.is_finite())
@@ -439,6 +495,7 @@ pub(super) fn fit(
         centres,
         rho: rho as Real,
         plane_offset: p[8] as Real,
+        yaw: p[9] as Real,
     })
 }
 
@@ -525,7 +582,7 @@ mod tests {
         // The camera sees the upper 60 % of the loop from its side and a
         // little in front; the lower arm is hidden.
         let points = view([0.3, 0.8, 0.2], 0.0, 0.0..0.6);
-        let fit = fit(&points, 0.0055, (0.002, 0.012), &wall).expect("a well-seen loop is fitted");
+        let fit = fit(&points, 0.0055, (0.002, 0.012), &wall, false).expect("a well-seen loop is fitted");
         assert!((fit.rho - 0.005).abs() < 0.0007, "radius {}", fit.rho);
         // Where the points are (s < 0.6: above z = 54 mm), the fit follows
         // the loop closely; the hidden lower arm comes from the shape alone
@@ -550,7 +607,7 @@ mod tests {
         // front at once (the view pins the offset), with a first radius
         // guess 1 mm short as that offset would make it.
         let points = view([0.7, 0.7, 0.1], 0.002, 0.0..1.0);
-        let fit = fit(&points, 0.004, (0.002, 0.012), &wall).expect("a well-seen loop is fitted");
+        let fit = fit(&points, 0.004, (0.002, 0.012), &wall, false).expect("a well-seen loop is fitted");
         assert!(
             (fit.plane_offset - 0.002).abs() < 0.0007,
             "offset {}",
@@ -561,13 +618,34 @@ mod tests {
     }
 
     #[test]
+    fn the_planes_turn_is_fitted_when_asked_and_held_at_zero_otherwise() {
+        // The loop seen from one side, in a frame turned 4° about +z (the
+        // frame's +x misses the handle).
+        let turn: Real = 4f32.to_radians();
+        let rot = crate::geometry::Rot::from_rotation_z(turn);
+        let points: Vec<Vec3> = view([0.3, 0.8, 0.2], 0.0, 0.0..1.0)
+            .into_iter()
+            .map(|p| rot * p)
+            .collect();
+        let turned = fit(&points, 0.0055, (0.002, 0.012), &wall, true).expect("a well-seen loop is fitted");
+        // The fit turns the points back by the plane's yaw: −(−4°) = the turn.
+        assert!(
+            (turned.yaw - turn).abs() < 0.6f32.to_radians(),
+            "yaw {:.2}°",
+            turned.yaw.to_degrees()
+        );
+        let held = fit(&points, 0.0055, (0.002, 0.012), &wall, false);
+        assert!(held.is_none_or(|f| f.yaw == 0.0));
+    }
+
+    #[test]
     fn points_that_are_no_loop_are_not_fitted() {
         // Too few points.
         let few: Vec<Vec3> = view([0.3, 0.8, 0.2], 0.0, 0.0..1.0)
             .into_iter()
             .take(MIN_POINTS - 1)
             .collect();
-        assert!(fit(&few, 0.005, (0.002, 0.012), &wall).is_none());
+        assert!(fit(&few, 0.005, (0.002, 0.012), &wall, false).is_none());
         // A scatter over the handle's box that no tube explains.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         use rand::RngExt;
@@ -580,6 +658,6 @@ mod tests {
                 )
             })
             .collect();
-        assert!(fit(&scatter, 0.005, (0.002, 0.012), &wall).is_none());
+        assert!(fit(&scatter, 0.005, (0.002, 0.012), &wall, false).is_none());
     }
 }
