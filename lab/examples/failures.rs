@@ -26,7 +26,8 @@ use lhgd::cmd::eval::EVAL_PLACEMENT;
 use lhgd::dataset::samples::{CloudOptions, RandomScene};
 use lhgd::judge::{MeshSolid, handle_seen, penetration};
 use lhgd_engine::completion::CompletedMug;
-use lhgd_engine::geometry::{Pose, Real, Vec3, compose};
+use lhgd_engine::estimate::estimate_mug_pose;
+use lhgd_engine::geometry::{Pose, Real, Vec3, compose, geodesic_deg};
 use lhgd_engine::language::{RackFacts, ground};
 use lhgd_engine::pipeline::{GoalQuery, Instruction, Pipeline, PipelineConfig};
 use lhgd_engine::scene::mug::MugSplit;
@@ -74,6 +75,15 @@ struct Args {
     /// seeds, as a full run's "handle hidden" block).
     #[arg(long)]
     hidden_only: bool,
+    /// Withhold the mug's pose: the pipeline estimates it from the cloud
+    /// (`engine::estimate`), and the report splits the trials by how far
+    /// the estimate was off.
+    #[arg(long)]
+    estimate: bool,
+    /// Give the mug's pose turned about its body axis by this many degrees
+    /// (either way, at random): a frame whose handle direction is off.
+    #[arg(long, default_value_t = 0.0)]
+    yaw_off_deg: Real,
 }
 
 /// One trial's outcome, unknown mug and exact mesh.
@@ -99,6 +109,16 @@ struct Row {
     clearance_error: Option<Real>,
     /// Per raw sample (no GDC): truly threaded, and what the completed model says.
     raw: Vec<(bool, Option<bool>)>,
+    /// With `--estimate`: the estimate's rotation error (°) and origin error
+    /// (m), `None` when the pipeline refused to estimate.
+    pose_error: Option<(Real, Real)>,
+    /// With `--estimate`: the pipeline refused the request.
+    refused: bool,
+    /// How far the completed model's +x (the handle's direction it uses)
+    /// turns from the given frame's, about the body axis (°).
+    frame_yaw_deg: Option<Real>,
+    /// How long completing the view took (ms; `CompletedMug::from_cloud`).
+    completion_ms: f64,
 }
 
 fn main() -> Result<()> {
@@ -140,11 +160,14 @@ fn main() -> Result<()> {
     eprintln!("{} trials …", jobs.len());
     let rows: Vec<Row> = jobs
         .par_iter()
-        .filter_map(|&(mug, rack, h, seed)| trial(&p, mug, rack, h, seed, a.hidden_only))
+        .filter_map(|&(mug, rack, h, seed)| trial(&p, mug, rack, h, seed, &a))
         .collect();
     for seen in [true, false] {
         let r: Vec<&Row> = rows.iter().filter(|r| r.seen == seen).collect();
         report(if seen { "handle seen" } else { "handle hidden" }, &r);
+        if a.estimate {
+            by_pose_error(&r);
+        }
     }
     Ok(())
 }
@@ -159,7 +182,8 @@ fn naming(rack: &Rack, h: usize) -> String {
         .unwrap_or_else(|| lhgd_engine::language::sentence(&rack.hooks[h].label))
 }
 
-fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, hidden_only: bool) -> Option<Row> {
+fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, a: &Args) -> Option<Row> {
+    let (hidden_only, estimate) = (a.hidden_only, a.estimate);
     let opts = CloudOptions {
         noise_std: 0.001,
         single_view: 1.0,
@@ -177,10 +201,18 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, hidden_only:
     if hidden_only && handle_seen(mug, &local) {
         return None;
     }
+    let sign = if seed % 2 == 0 { 1.0 } else { -1.0 };
+    let given = compose(
+        &truth,
+        &lhgd_engine::geometry::pose(
+            lhgd_engine::geometry::Rot::from_rotation_z((sign * a.yaw_off_deg).to_radians()),
+            Vec3::ZERO,
+        ),
+    );
     let mut q = GoalQuery {
         rack: rack.meta.id.clone(),
         rack_pose: scene.rack_pose,
-        mug_pose: Some(truth),
+        mug_pose: (!estimate).then_some(given),
         known_mug: None,
         instruction: Instruction::Text(naming(rack, h)),
         cloud: scene.cloud.clone(),
@@ -212,12 +244,36 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, hidden_only:
         });
     let opening = mug.meta.handle_opening;
     let completed = CompletedMug::from_cloud(&local, p.config.gdc.unknown_mug_margin);
+    let in_given: Vec<Vec3> = scene
+        .cloud
+        .iter()
+        .map(|&q| given.inverse_transform_point(q))
+        .collect();
+    let t0 = std::time::Instant::now();
+    let completed_in_given = CompletedMug::from_cloud(&in_given, p.config.gdc.unknown_mug_margin);
+    let completion_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut row = Row {
+        completion_ms,
         seen: handle_seen(mug, &local),
         play: opening.zip(rod).map(|(o, r)| o.clearance - r),
         clearance_error: opening.zip(completed.as_ref()).map(|(o, c)| {
             let centre = Vec3::from_array(o.centre);
             -c.depth(centre) - o.clearance
+        }),
+        pose_error: estimate
+            .then(|| estimate_mug_pose(&scene.cloud).ok())
+            .flatten()
+            .map(|e| {
+                (
+                    geodesic_deg(e.rotation, truth.rotation),
+                    e.translation.distance(truth.translation),
+                )
+            }),
+        refused: unknown.is_err(),
+        frame_yaw_deg: completed_in_given.map(|c| {
+            let x = c.to_local().inverse().rotation * Vec3::X;
+            let true_x = (given.inverse() * truth).rotation * Vec3::X;
+            x.y.atan2(x.x).to_degrees() - true_x.y.atan2(true_x.x).to_degrees()
         }),
         ..Row::default()
     };
@@ -291,6 +347,42 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, hidden_only:
     Some(row)
 }
 
+/// Success split by the estimated pose's rotation error.
+fn by_pose_error(r: &[&Row]) {
+    let edges = [0.0, 2.0, 5.0, 10.0, 20.0, 45.0, 135.0, Real::INFINITY];
+    let mut line = String::from("  by the estimate's rotation error (°):");
+    let refused = r.iter().filter(|x| x.pose_error.is_none()).count();
+    let refused_by_pipeline = r.iter().filter(|x| x.refused).count();
+    line += &format!(" not estimated {refused} (pipeline refused {refused_by_pipeline});");
+    for w in edges.windows(2) {
+        let bin: Vec<&&Row> = r
+            .iter()
+            .filter(|x| x.pose_error.is_some_and(|(d, _)| d >= w[0] && d < w[1]))
+            .collect();
+        if bin.is_empty() {
+            continue;
+        }
+        let ok = bin.iter().filter(|x| x.ok_unknown).count();
+        let ok_known = bin.iter().filter(|x| x.ok_known).count();
+        let mut mm: Vec<Real> = bin
+            .iter()
+            .filter_map(|x| x.pose_error)
+            .map(|e| e.1 * 1e3)
+            .collect();
+        mm.sort_by(Real::total_cmp);
+        line += &format!(
+            " [{}, {}): {} trials, {:.0} % / {:.0} % (exact mesh), origin off {:.1} mm (median);",
+            w[0],
+            w[1],
+            bin.len(),
+            100.0 * ok as f64 / bin.len() as f64,
+            100.0 * ok_known as f64 / bin.len() as f64,
+            mm[mm.len() / 2]
+        );
+    }
+    println!("{line}");
+}
+
 fn segment_distance(p: Vec3, a: Vec3, b: Vec3) -> Real {
     let ab = b - a;
     let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
@@ -327,6 +419,26 @@ fn report(what: &str, r: &[&Row]) {
         .filter(|x| x.candidates.iter().any(|c| c.0 && c.1))
         .count();
     println!("  some candidate of the 8 threaded and free: {}", pct(any, n));
+    let mut ms: Vec<f64> = r.iter().map(|x| x.completion_ms).collect();
+    ms.sort_by(f64::total_cmp);
+    if !ms.is_empty() {
+        println!(
+            "  completing the view (ms, while the probe's other trials run): median {:.2}, p90 {:.2}",
+            ms[ms.len() / 2],
+            ms[ms.len() * 9 / 10]
+        );
+    }
+    let mut yaw: Vec<Real> = r.iter().filter_map(|x| x.frame_yaw_deg).map(Real::abs).collect();
+    yaw.sort_by(Real::total_cmp);
+    if !yaw.is_empty() {
+        let q = |f: f64| yaw[((yaw.len() - 1) as f64 * f) as usize];
+        println!(
+            "  the completed model's handle direction off the true one (°): median {:.1}, p90 {:.1}, max {:.1}",
+            q(0.5),
+            q(0.9),
+            q(1.0)
+        );
+    }
     let missed: Vec<&&Row> = r.iter().filter(|x| !x.ok_unknown && !x.threads).collect();
     let raw_threaded = missed.iter().filter(|x| x.raw.iter().any(|c| c.0)).count();
     let raw_said = missed
