@@ -300,13 +300,16 @@ fn the_completed_model_follows_the_mug_when_its_frame_is_off() {
 /// leaned 1–4° toward it, accepted by its information criterion, turned an
 /// exact frame by more than 1° in 23 of these 200 single views of training
 /// mugs; fitted to the camera's side of the wall only, in 7. Training mugs:
-/// this calibrates the refit, it does not measure the held-out ones.
+/// this calibrates the refit, it does not measure the held-out ones. The
+/// loop's fit of the handle plane's turn (`completion::param_loop`) turns the
+/// frame about its axis, by design; it too must leave an exact frame near
+/// where it is.
 #[test]
 fn an_exact_frame_is_rarely_moved_by_the_refit() {
     let lib = library();
     let opts = ONE_VIEW;
     let mut rng = ChaCha8Rng::seed_from_u64(21);
-    let (mut views, mut moved) = (0, 0);
+    let (mut views, mut moved, mut turned) = (0, 0, 0);
     for mug in lib.split(MugSplit::Train).take(40) {
         for _ in 0..5 {
             let cloud: Vec<Vec3> = observe(mug, &Pose::IDENTITY, &opts, &mut rng)
@@ -317,18 +320,25 @@ fn an_exact_frame_is_rarely_moved_by_the_refit() {
                 continue;
             };
             views += 1;
-            let frame = model.to_local();
-            let tilt = frame
-                .rotation
-                .angle_between(lhgd_engine::geometry::Rot::IDENTITY)
-                .to_degrees();
+            // The frame's axis (the refit's business) and its turn about
+            // the axis (the loop fit's: the handle plane's direction).
+            let rotation = model.to_local().inverse().rotation;
+            let tilt = (rotation * Vec3::Z).angle_between(Vec3::Z).to_degrees();
             moved += usize::from(tilt > 1.0);
+            let x = rotation * Vec3::X;
+            turned += usize::from(x.y.atan2(x.x).to_degrees().abs() > 2.0);
         }
     }
-    println!("refit moved an exact frame by more than 1° in {moved} of {views} single views");
+    println!(
+        "refit tilted an exact frame's axis by more than 1° in {moved} of {views} single views, turned it about the axis by more than 2° in {turned}"
+    );
     assert!(views >= 180, "{views} views completed");
     assert!(
         moved * 100 <= views * 8,
-        "{moved} of {views} views moved by more than 1°"
+        "{moved} of {views} views tilted by more than 1°"
+    );
+    assert!(
+        turned * 100 <= views * 8,
+        "{turned} of {views} views turned by more than 2°"
     );
 }
