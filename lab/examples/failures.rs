@@ -201,7 +201,7 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, a: &Args) ->
     if hidden_only && handle_seen(mug, &local) {
         return None;
     }
-    let sign = if seed % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = if seed.is_multiple_of(2) { 1.0 } else { -1.0 };
     let given = compose(
         &truth,
         &lhgd_engine::geometry::pose(
