@@ -278,11 +278,10 @@ pub fn estimate_mug_pose_of_surface(cloud: &[Vec3]) -> Result<Pose, EstimateErro
 /// side and pull the handle's direction by up to 30°.
 fn refined(cloud: &[Vec3], coarse: &Pose, radius: f64) -> Pose {
     let local: Vec<Vec3> = cloud.iter().map(|p| coarse.inverse_transform_point(*p)).collect();
-    let sector = crate::completion::HANDLE_SECTOR_DEG.to_radians();
     let wall: Vec<Vec3> = local
         .iter()
         .copied()
-        .filter(|p| p.y.atan2(p.x).abs() > sector && p.z > crate::completion::WALL_ABOVE)
+        .filter(|p| !crate::completion::in_handle_sector(p) && p.z > crate::completion::WALL_ABOVE)
         .collect();
     let axis = crate::completion::refit::body_axis(&wall, &local);
     let frame = crate::geometry::compose(coarse, &axis);
@@ -490,5 +489,80 @@ mod tests {
             estimate_mug_pose(&[Vec3::ZERO; 10]),
             Err(EstimateError::TooFewPoints(10))
         ));
+    }
+
+    /// A diagnostic, not a check: the estimator's gross errors on one view of
+    /// training mugs, with the circle fit and profile about the chosen and the
+    /// true axis. `cargo nextest run -p lhgd-engine --lib --run-ignored only
+    /// -E 'test(gross_errors)' --no-capture`
+    #[test]
+    #[ignore]
+    fn gross_errors_diagnostic() {
+        use crate::geometry::{geodesic_deg, pose, random_rotation};
+        use crate::scene::AssetLibrary;
+        use crate::scene::mug::MugSplit;
+        use crate::scene::sensor::random_eye;
+        use rand::{RngExt, SeedableRng};
+        let lib = AssetLibrary::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets"))).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut n, mut across, mut swapped, mut refused, mut off) = (0, 0, 0, 0, 0);
+        for mug in lib.split(MugSplit::Train).take(200) {
+            for _ in 0..2 {
+                let truth = pose(random_rotation(&mut rng), Vec3::new(rng.random_range(-0.5..0.5), 0.3, 0.2));
+                let eye = random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
+                let Ok(local) = mug.rays.view_points(eye, 1024, &mut rng) else { continue };
+                let cloud: Vec<Vec3> = local
+                    .into_iter()
+                    .map(|p| {
+                        let e = Vec3::new(
+                            rng.random_range(-0.001..=0.001),
+                            rng.random_range(-0.001..=0.001),
+                            rng.random_range(-0.001..=0.001),
+                        );
+                        truth.transform_point(p + e)
+                    })
+                    .collect();
+                n += 1;
+                let centroid = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
+                let stride = (cloud.len() / 512).max(1);
+                let pts: Vec<Vec3> = cloud.iter().step_by(stride).map(|p| *p - centroid).collect();
+                let true_axis = truth.rotation * Vec3::Z;
+                let elev = (eye - mug.rays.centre()).normalize().z.asin().to_degrees();
+                let describe = |a: Vec3| {
+                    let s = axis_score(&pts, a);
+                    format!(
+                        "R {:.1} mm rms {:.2} mm cells {:.3}",
+                        s.map_or(f64::NAN, |s| s.1 * 1e3),
+                        s.map_or(f64::NAN, |s| s.2 * 1e3),
+                        profile_cells(&pts, a)
+                    )
+                };
+                match estimate_mug_pose(&cloud) {
+                    Err(e) => {
+                        refused += 1;
+                        println!("REFUSED elev {elev:.0}° {e}; true axis: {}", describe(true_axis));
+                    }
+                    Ok(est) => {
+                        let a = (est.rotation * Vec3::Z).angle_between(true_axis).to_degrees();
+                        let g = geodesic_deg(est.rotation, truth.rotation);
+                        if a > 45.0 && a < 135.0 {
+                            across += 1;
+                            println!(
+                                "ACROSS elev {elev:.0}° axis {a:.0}°: chosen {} | true {} | plane {}",
+                                describe(est.rotation * Vec3::Z),
+                                describe(true_axis),
+                                dominant_plane_normal(&pts).is_some()
+                            );
+                        } else if a >= 135.0 {
+                            swapped += 1;
+                        } else if g > 20.0 {
+                            off += 1;
+                            println!("OFF elev {elev:.0}° axis {a:.1}° total {g:.0}°");
+                        }
+                    }
+                }
+            }
+        }
+        println!("{n} views: refused {refused}, axis across {across}, swapped {swapped}, other > 20° {off}");
     }
 }

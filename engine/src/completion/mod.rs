@@ -79,7 +79,13 @@ pub const MIN_NEIGHBOURS: usize = 2;
 pub const NEIGHBOUR_RADIUS: Real = 0.006;
 /// Half-angle of the sector around +x that may hold the handle (body points
 /// are taken outside it).
-pub(crate) const HANDLE_SECTOR_DEG: Real = 55.0;
+const HANDLE_SECTOR_DEG: Real = 55.0;
+
+/// Whether `p` (mug frame) lies in the sector around +x that may hold the
+/// handle ([`HANDLE_SECTOR_DEG`]); the wall is what lies outside it.
+pub(crate) fn in_handle_sector(p: &Vec3) -> bool {
+    p.y.atan2(p.x).abs() <= HANDLE_SECTOR_DEG.to_radians()
+}
 /// A point counts as handle when it stands this far out of the body (m).
 const HANDLE_STANDOFF: Real = 0.002;
 /// A footprint cell belongs to the handle when this many points' disks cover
@@ -441,6 +447,7 @@ fn quantile(v: &mut [Real], q: Real) -> Option<Real> {
 /// A fitted turn of the handle's plane smaller than this (rad) is left in
 /// the loop's fit; a larger one turns the frame and the model is built again.
 const YAW_REBUILD: Real = 0.01;
+
 impl CompletedMug {
     /// Complete the mug seen as `cloud` (mug frame); `margin` (m) grows the
     /// model everywhere. Returns `None` when fewer than 16 points survive
@@ -476,14 +483,12 @@ impl CompletedMug {
         if pts.len() < 16 {
             return None;
         }
-        let sector = HANDLE_SECTOR_DEG.to_radians();
-        let in_sector = |p: &Vec3| p.y.atan2(p.x).abs() <= sector;
         // Refit the axis from the wall, then work in that frame.
         let axis = if refit {
             let wall: Vec<Vec3> = pts
                 .iter()
                 .copied()
-                .filter(|p| !in_sector(p) && p.z > WALL_ABOVE)
+                .filter(|p| !in_handle_sector(p) && p.z > WALL_ABOVE)
                 .collect();
             refit::body_axis(&wall, &pts)
         } else {
@@ -494,18 +499,30 @@ impl CompletedMug {
         // missing the handle by degrees): the loop's fit finds the turn
         // ([`param_loop`]), and the model is built again in the frame whose
         // +x points along the plane.
+        // Only the model that is kept gets its interior and opening (the
+        // costly parts): the first shape of a turned plane needs neither.
         let (mug, yaw) = Self::shape(&pts, axis, margin, fit_loop, refit)?;
-        let Some(yaw) = yaw else { return Some(mug) };
+        let Some(yaw) = yaw else { return Some(mug.with_cells()) };
         let turn = Pose::from_parts(Vec3::ZERO, crate::geometry::Rot::from_rotation_z(yaw));
         let turned: Vec<Vec3> = pts.iter().map(|p| turn.inverse_transform_point(*p)).collect();
         let frame = crate::geometry::compose(&axis, &turn);
-        Some(Self::shape(&turned, frame, margin, fit_loop, false).map_or(mug, |m| m.0))
+        let kept = Self::shape(&turned, frame, margin, fit_loop, false).map_or(mug, |m| m.0);
+        Some(kept.with_cells())
+    }
+
+    /// The model with its interior cells and opening, computed from its
+    /// body and handle ([`Self::shape`] leaves them empty).
+    fn with_cells(mut self) -> CompletedMug {
+        self.interior = interior::InteriorCells::new(&self);
+        self.opening = opening::Opening::of(&self);
+        self
     }
 
     /// The model of the points `pts`, given in the frame `axis` (the given
     /// frame's map to it is `axis.inverse()`), and, with `fit_yaw`, the turn
     /// about +z of the handle's plane the loop's fit found, when it is at
-    /// least [`YAW_REBUILD`].
+    /// least [`YAW_REBUILD`]. The interior cells and the opening are left
+    /// empty ([`Self::with_cells`] fills them).
     fn shape(
         pts: &[Vec3],
         axis: Pose,
@@ -513,15 +530,13 @@ impl CompletedMug {
         fit_loop: bool,
         fit_yaw: bool,
     ) -> Option<(CompletedMug, Option<Real>)> {
-        let sector = HANDLE_SECTOR_DEG.to_radians();
-        let in_sector = |p: &Vec3| p.y.atan2(p.x).abs() <= sector;
         // Body points: outside the handle's sector, or farther from the plane
         // y = 0 than any handle tube reaches (the body is round, so they
         // inform its radius as well as any).
         let mut body: Vec<Vec3> = pts
             .iter()
             .copied()
-            .filter(|p| !in_sector(p) || p.y.abs() > RHO_RANGE.1)
+            .filter(|p| !in_handle_sector(p) || p.y.abs() > RHO_RANGE.1)
             .collect();
         if body.len() < 16 {
             // A view that shows only the handle's side: every point informs the body.
@@ -593,7 +608,7 @@ impl CompletedMug {
             .copied()
             .filter(|p| {
                 p.x > 0.0
-                    && in_sector(p)
+                    && in_handle_sector(p)
                     && p.y.abs() <= RHO_RANGE.1
                     && p.z > -margin
                     && p.x.hypot(p.y) > body_radius(p.z) + HANDLE_STANDOFF
@@ -635,7 +650,7 @@ impl CompletedMug {
                 h.z0 + h.nz as Real * CELL,
             ));
         }
-        let mut mug = CompletedMug {
+        let mug = CompletedMug {
             to_local: axis.inverse(),
             radius,
             height: rim + margin,
@@ -648,8 +663,6 @@ impl CompletedMug {
             kept: pts.len(),
             handle_points: handle_pts.len(),
         };
-        mug.interior = interior::InteriorCells::new(&mug);
-        mug.opening = opening::Opening::of(&mug);
         let yaw = mug
             .handle
             .as_ref()
