@@ -5,8 +5,9 @@
 //!    perpendicular plane, is best fitted by a circle (algebraic Kåsa fit with
 //!    the handle's points trimmed as outliers), searched on a Fibonacci sphere
 //!    and refined around the best direction — or, when the cloud holds a
-//!    large plane (the bottom, seen from below), that plane's normal, if the
-//!    cloud's profile about it is thinner.
+//!    large plane it lies behind (the bottom, seen from below), that plane's
+//!    normal, if the cloud's profile about it is thinner than about the
+//!    circle's axis, both refined for thinness.
 //! 2. **Axis sign**: the bottom is closed, the top open — points near the axis
 //!    lie at the bottom end only, and the inner face of the wall is seen
 //!    through the opening, so its points crowd toward the top. A view level
@@ -189,6 +190,17 @@ fn bottom_is_low(hr: &[(f64, f64, Vec3)], a: f64, b: f64, threshold: f64, radius
     (inner.len() >= 10).then(|| (mean(&inner) - lo) / span > 0.5)
 }
 
+/// The best direction of a 600-direction hemisphere for `score` (the first
+/// of equals).
+fn best_of_lattice(score: &dyn Fn(Vec3) -> f64) -> Vec3 {
+    hemisphere(600)
+        .into_iter()
+        .map(|a| (score(a), a))
+        .min_by(|x, y| x.0.total_cmp(&y.0))
+        .expect("non-empty lattice")
+        .1
+}
+
 /// Local search around `axis`: per round, a 7 × 7 grid of directions
 /// `spread` apart, keeping the one `score` likes best.
 fn refine(mut axis: Vec3, spreads: [Real; 3], score: &dyn Fn(Vec3) -> f64) -> Vec3 {
@@ -231,13 +243,13 @@ fn profile_cells(points: &[Vec3], axis: Vec3) -> f64 {
     cells.len() as f64 / points.len() as f64
 }
 
-/// The normal of the plane holding the most points (within 1.5 mm), when it
-/// holds at least a fifth of them: deterministic triples of evenly spaced
-/// points stand for RANSAC's random ones.
-fn dominant_plane_normal(points: &[Vec3]) -> Option<Vec3> {
+/// The plane holding the most points (within [`PLANE_BAND`]), as (normal, a
+/// point on it), when it holds at least a fifth of them: deterministic
+/// triples of evenly spaced points stand for RANSAC's random ones.
+fn largest_plane(points: &[Vec3]) -> Option<(Vec3, Vec3)> {
     let n = points.len();
     let third = n / 3;
-    let mut best: Option<(usize, Vec3)> = None;
+    let mut best: Option<(usize, Vec3, Vec3)> = None;
     for i in (0..third).step_by((third / 170).max(1)) {
         let (a, b, c) = (points[i], points[i + third], points[i + 2 * third]);
         let normal = (b - a).cross(c - a).normalize_or_zero();
@@ -246,14 +258,33 @@ fn dominant_plane_normal(points: &[Vec3]) -> Option<Vec3> {
         }
         let inliers = points
             .iter()
-            .filter(|p| normal.dot(**p - a).abs() < 0.0015)
+            .filter(|p| normal.dot(**p - a).abs() < PLANE_BAND)
             .count();
-        if best.is_none_or(|(k, _)| inliers > k) {
-            best = Some((inliers, normal));
+        if best.is_none_or(|(k, _, _)| inliers > k) {
+            best = Some((inliers, normal, a));
         }
     }
-    best.filter(|(k, _)| *k * 5 >= n).map(|(_, normal)| normal)
+    best.filter(|(k, _, _)| *k * 5 >= n)
+        .map(|(_, normal, a)| (normal, a))
 }
+
+/// The normal of [`largest_plane`] when the cloud lies on one side of it, as
+/// of a bottom: a plane through the cloud is no face of the mug's outside.
+fn dominant_plane_normal(points: &[Vec3]) -> Option<Vec3> {
+    let (normal, a) = largest_plane(points)?;
+    let mut depth: Vec<Real> = points.iter().map(|p| normal.dot(*p - a)).collect();
+    depth.sort_by(Real::total_cmp);
+    // The few percent farthest on either side may be noise or flying pixels.
+    let k = depth.len() / 50;
+    let thin_side = (-depth[k]).min(depth[depth.len() - 1 - k]);
+    (thin_side <= MAX_PLANE_OVERHANG).then_some(normal)
+}
+
+/// Points within this distance (m) of a plane are on it.
+const PLANE_BAND: Real = 0.0015;
+/// How far (m) the cloud may reach through a plane, beyond its few
+/// farthest points, for the plane to count as a face of its outside.
+const MAX_PLANE_OVERHANG: Real = 0.003;
 
 /// Estimate the world pose of the mug frame from a world-frame cloud.
 pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
@@ -331,22 +362,22 @@ fn coarse_mug_pose(cloud: &[Vec3]) -> Result<(Pose, f64), EstimateError> {
     let pts: Vec<Vec3> = cloud.iter().step_by(stride).map(|p| *p - centroid).collect();
     // 1. Coarse search, then three rounds of local refinement.
     let score = |a: Vec3| axis_score(&pts, a).map_or(f64::INFINITY, |s| s.2);
-    let start = hemisphere(600)
-        .into_iter()
-        .map(|a| (score(a), a))
-        .min_by(|x, y| x.0.total_cmp(&y.0))
-        .expect("non-empty lattice")
-        .1;
-    let circle_axis = refine(start, [0.08, 0.02, 0.005], &score);
+    let circle_axis = refine(best_of_lattice(&score), [0.08, 0.02, 0.005], &score);
     // A view from below is mostly the bottom's flat underside: a filled disk
     // fits no circle, and the circle search settles across the axis. The
-    // largest plane of the cloud offers its normal as a second candidate;
-    // the one about which the cloud's profile is thinner wins.
+    // largest plane of the cloud that the cloud lies behind offers its normal
+    // as a second candidate; the one about which the cloud's profile is
+    // thinner wins (the circle on a tie): about its own axis a solid of
+    // revolution collapses onto its profile curve. Both are judged refined
+    // for thinness: judged as fitted, the circle's axis lost to the normal of
+    // a strip of wall that the refinement had thinned (on views of training
+    // mugs, `gross_errors_diagnostic`).
+    let thin = |a: Vec3| profile_cells(&pts, a);
     let best = match dominant_plane_normal(&pts) {
         Some(n) => {
-            let thin = |a: Vec3| profile_cells(&pts, a);
             let plane_axis = refine(n, [0.04, 0.01, 0.0025], &thin);
-            if thin(plane_axis) < thin(circle_axis) {
+            let circle_thinned = refine(circle_axis, [0.04, 0.01, 0.0025], &thin);
+            if thin(plane_axis) < thin(circle_thinned) {
                 plane_axis
             } else {
                 circle_axis
@@ -483,6 +514,46 @@ mod tests {
         assert!((c.0 - 1.0).abs() < 1e-9 && (c.1 + 0.5).abs() < 1e-9 && (r - 2.0).abs() < 1e-9 && rms < 1e-9);
     }
 
+    /// A bottom is a face the rest of the cloud lies behind: a disk with a
+    /// wall rising from it offers its normal, the same disk with the wall
+    /// running through it does not.
+    #[test]
+    fn a_plane_offers_its_normal_only_when_the_cloud_lies_behind_it() {
+        let disk: Vec<Vec3> = (0..300)
+            .map(|i| {
+                let (r, a) = (0.04 * ((i % 10) as Real + 0.5) / 10.0, i as Real * 2.399);
+                Vec3::new(r * a.cos(), r * a.sin(), 0.0)
+            })
+            .collect();
+        let wall = |z0: Real| -> Vec<Vec3> {
+            (0..400)
+                .map(|i| {
+                    let a = i as Real * 0.37;
+                    Vec3::new(
+                        0.04 * a.cos(),
+                        0.04 * a.sin(),
+                        z0 + 0.08 * (i as Real + 0.5) / 400.0,
+                    )
+                })
+                .collect()
+        };
+        // Interleaved, as a strided cloud would hold them.
+        let mix = |w: Vec<Vec3>| -> Vec<Vec3> {
+            let mut out = Vec::new();
+            let (mut d, mut w) = (disk.iter(), w.iter());
+            loop {
+                match (d.next(), w.next()) {
+                    (None, None) => break out,
+                    (a, b) => out.extend(a.into_iter().chain(b).copied()),
+                }
+            }
+        };
+        let cup = mix(wall(0.0));
+        let n = dominant_plane_normal(&cup).expect("the bottom of a cup");
+        assert!(n.z.abs() > 0.99, "normal {n:?}");
+        assert_eq!(dominant_plane_normal(&mix(wall(-0.04))), None);
+    }
+
     #[test]
     fn too_few_points_is_an_error() {
         assert!(matches!(
@@ -503,14 +574,24 @@ mod tests {
         use crate::scene::mug::MugSplit;
         use crate::scene::sensor::random_eye;
         use rand::{RngExt, SeedableRng};
-        let lib = AssetLibrary::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets"))).unwrap();
+        let lib = AssetLibrary::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../assets"
+        )))
+        .unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let (mut n, mut across, mut swapped, mut refused, mut off) = (0, 0, 0, 0, 0);
+        let mut errors: Vec<Real> = Vec::new();
         for mug in lib.split(MugSplit::Train).take(200) {
             for _ in 0..2 {
-                let truth = pose(random_rotation(&mut rng), Vec3::new(rng.random_range(-0.5..0.5), 0.3, 0.2));
+                let truth = pose(
+                    random_rotation(&mut rng),
+                    Vec3::new(rng.random_range(-0.5..0.5), 0.3, 0.2),
+                );
                 let eye = random_eye(mug.rays.centre(), (0.4, 1.0), &mut rng);
-                let Ok(local) = mug.rays.view_points(eye, 1024, &mut rng) else { continue };
+                let Ok(local) = mug.rays.view_points(eye, 1024, &mut rng) else {
+                    continue;
+                };
                 let cloud: Vec<Vec3> = local
                     .into_iter()
                     .map(|p| {
@@ -523,6 +604,33 @@ mod tests {
                     })
                     .collect();
                 n += 1;
+                let centroid_all = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
+                let stride_all = (cloud.len() / 512).max(1);
+                let pts_all: Vec<Vec3> = cloud
+                    .iter()
+                    .step_by(stride_all)
+                    .map(|p| *p - centroid_all)
+                    .collect();
+                if let Some(nrm) = dominant_plane_normal(&pts_all) {
+                    let true_axis = truth.rotation * Vec3::Z;
+                    let thin = |a: Vec3| profile_cells(&pts_all, a);
+                    let score = |a: Vec3| axis_score(&pts_all, a).map_or(f64::INFINITY, |s| s.2);
+                    let pa = refine(nrm, [0.04, 0.01, 0.0025], &thin);
+                    let ca = refine(best_of_lattice(&score), [0.08, 0.02, 0.005], &score);
+                    let err = |a: Vec3| {
+                        let d = a.angle_between(true_axis).to_degrees();
+                        d.min(180.0 - d)
+                    };
+                    println!(
+                        "PLANE plane {:.0}° cells {:.3} rms {:.1} | circle {:.0}° cells {:.3} rms {:.1}",
+                        err(pa),
+                        thin(pa),
+                        score(pa) * 1e3,
+                        err(ca),
+                        thin(ca),
+                        score(ca) * 1e3
+                    );
+                }
                 let centroid = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
                 let stride = (cloud.len() / 512).max(1);
                 let pts: Vec<Vec3> = cloud.iter().step_by(stride).map(|p| *p - centroid).collect();
@@ -545,13 +653,35 @@ mod tests {
                     Ok(est) => {
                         let a = (est.rotation * Vec3::Z).angle_between(true_axis).to_degrees();
                         let g = geodesic_deg(est.rotation, truth.rotation);
+                        errors.push(g);
                         if a > 45.0 && a < 135.0 {
                             across += 1;
+                            let score = |a: Vec3| axis_score(&pts, a).map_or(f64::INFINITY, |s| s.2);
+                            let circle = refine(best_of_lattice(&score), [0.08, 0.02, 0.005], &score);
+                            let off = circle.angle_between(true_axis).to_degrees();
+                            let starts = [format!("{:.0}° {}", off.min(180.0 - off), describe(circle))];
                             println!(
-                                "ACROSS elev {elev:.0}° axis {a:.0}°: chosen {} | true {} | plane {}",
+                                "ACROSS elev {elev:.0}° axis {a:.0}°: chosen {} | true {} | plane {} | circle {}",
                                 describe(est.rotation * Vec3::Z),
                                 describe(true_axis),
-                                dominant_plane_normal(&pts).is_some()
+                                largest_plane(&pts).map_or("none".to_string(), |(nrm, a)| {
+                                    let inl: Vec<Vec3> = pts
+                                        .iter()
+                                        .copied()
+                                        .filter(|q| nrm.dot(*q - a).abs() < PLANE_BAND)
+                                        .collect();
+                                    let depth: Vec<Real> = pts.iter().map(|q| nrm.dot(*q - a)).collect();
+                                    format!(
+                                        "taken {} inliers {} of {} normal·true {:.2} depth {:.0}..{:.0} mm",
+                                        dominant_plane_normal(&pts).is_some(),
+                                        inl.len(),
+                                        pts.len(),
+                                        nrm.dot(true_axis),
+                                        depth.iter().copied().fold(Real::INFINITY, Real::min) * 1e3,
+                                        depth.iter().copied().fold(Real::NEG_INFINITY, Real::max) * 1e3
+                                    )
+                                }),
+                                starts.join(" ; ")
                             );
                         } else if a >= 135.0 {
                             swapped += 1;
@@ -563,6 +693,11 @@ mod tests {
                 }
             }
         }
-        println!("{n} views: refused {refused}, axis across {across}, swapped {swapped}, other > 20° {off}");
+        errors.sort_by(|a, b| a.total_cmp(b));
+        println!(
+            "{n} views: refused {refused}, axis across {across}, swapped {swapped}, other > 20° {off}; median {:.2}°, p75 {:.2}°",
+            errors[errors.len() / 2],
+            errors[errors.len() * 3 / 4]
+        );
     }
 }

@@ -119,6 +119,8 @@ struct Row {
     frame_yaw_deg: Option<Real>,
     /// How long completing the view took (ms; `CompletedMug::from_cloud`).
     completion_ms: f64,
+    /// How long estimating the mug's frame took (ms; with `--estimate`).
+    estimate_ms: Option<f64>,
 }
 
 fn main() -> Result<()> {
@@ -252,23 +254,24 @@ fn trial(p: &Pipeline, mug: &Mug, rack: &Rack, h: usize, seed: u64, a: &Args) ->
     let t0 = std::time::Instant::now();
     let completed_in_given = CompletedMug::from_cloud(&in_given, p.config.gdc.unknown_mug_margin);
     let completion_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t0 = std::time::Instant::now();
+    let estimated = estimate.then(|| estimate_mug_pose(&scene.cloud).ok());
+    let estimate_ms = estimate.then(|| t0.elapsed().as_secs_f64() * 1e3);
     let mut row = Row {
         completion_ms,
+        estimate_ms,
         seen: handle_seen(mug, &local),
         play: opening.zip(rod).map(|(o, r)| o.clearance - r),
         clearance_error: opening.zip(completed.as_ref()).map(|(o, c)| {
             let centre = Vec3::from_array(o.centre);
             -c.depth(centre) - o.clearance
         }),
-        pose_error: estimate
-            .then(|| estimate_mug_pose(&scene.cloud).ok())
-            .flatten()
-            .map(|e| {
-                (
-                    geodesic_deg(e.rotation, truth.rotation),
-                    e.translation.distance(truth.translation),
-                )
-            }),
+        pose_error: estimated.flatten().map(|e| {
+            (
+                geodesic_deg(e.rotation, truth.rotation),
+                e.translation.distance(truth.translation),
+            )
+        }),
         refused: unknown.is_err(),
         frame_yaw_deg: completed_in_given.map(|c| {
             let x = c.to_local().inverse().rotation * Vec3::X;
@@ -424,6 +427,15 @@ fn report(what: &str, r: &[&Row]) {
     if !ms.is_empty() {
         println!(
             "  completing the view (ms, while the probe's other trials run): median {:.2}, p90 {:.2}",
+            ms[ms.len() / 2],
+            ms[ms.len() * 9 / 10]
+        );
+    }
+    let mut ms: Vec<f64> = r.iter().filter_map(|x| x.estimate_ms).collect();
+    ms.sort_by(f64::total_cmp);
+    if !ms.is_empty() {
+        println!(
+            "  estimating the frame (ms, while the probe's other trials run): median {:.2}, p90 {:.2}",
             ms[ms.len() / 2],
             ms[ms.len() * 9 / 10]
         );

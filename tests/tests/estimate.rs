@@ -101,8 +101,8 @@ fn estimated_mug_frames_are_close_on_full_clouds() {
 
 /// The same estimator on one depth camera's view (1 mm noise): the weak spot
 /// the generalisation issue (#14) measures. Printed for the README; the bounds
-/// hold what it reaches (unseen: median 2.6°, 11 % beyond 20°, origin 2.2 mm;
-/// out of family: median 3.5°), so a regression fails — the target (≤ 5 %
+/// hold what it reaches (unseen: median 2.7°, 13 % beyond 20°, 7 of 96 refused,
+/// origin 2.3 mm; out of family: median 2.5°), so a regression fails — the target (≤ 5 %
 /// beyond 20°) is not met yet. The origin's bound holds the axis refit of
 /// steps 5–6 (5.9 mm without it), the out-of-family median the handle
 /// direction found again about it (12.3° without).
@@ -137,8 +137,9 @@ fn estimated_mug_frames_on_single_views_are_measured() {
 /// mugs (calibration, not the held-out measurement above): the axis's sign
 /// is decided again about the refitted axis (`estimate`, step 7). Read about
 /// the first circle fit alone it came out flipped in 38 of 342 views of this
-/// set; about the refitted axis in 20, nearly all within 15° of level, which
-/// show neither the bottom nor the inside.
+/// set; about the refitted axis in 20 of 342, nearly all within 15° of level,
+/// which show neither the bottom nor the inside (22 of 351 once the plane test
+/// answered more views).
 #[test]
 fn up_and_down_are_rarely_swapped_on_single_views() {
     let lib = AssetLibrary::load(&committed_assets()).unwrap();

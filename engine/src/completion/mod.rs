@@ -502,7 +502,9 @@ impl CompletedMug {
         // Only the model that is kept gets its interior and opening (the
         // costly parts): the first shape of a turned plane needs neither.
         let (mug, yaw) = Self::shape(&pts, axis, margin, fit_loop, refit)?;
-        let Some(yaw) = yaw else { return Some(mug.with_cells()) };
+        let Some(yaw) = yaw else {
+            return Some(mug.with_cells());
+        };
         let turn = Pose::from_parts(Vec3::ZERO, crate::geometry::Rot::from_rotation_z(yaw));
         let turned: Vec<Vec3> = pts.iter().map(|p| turn.inverse_transform_point(*p)).collect();
         let frame = crate::geometry::compose(&axis, &turn);
