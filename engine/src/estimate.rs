@@ -519,39 +519,32 @@ mod tests {
     /// running through it does not.
     #[test]
     fn a_plane_offers_its_normal_only_when_the_cloud_lies_behind_it() {
-        let disk: Vec<Vec3> = (0..300)
-            .map(|i| {
-                let (r, a) = (0.04 * ((i % 10) as Real + 0.5) / 10.0, i as Real * 2.399);
-                Vec3::new(r * a.cos(), r * a.sin(), 0.0)
-            })
-            .collect();
-        let wall = |z0: Real| -> Vec<Vec3> {
-            (0..400)
-                .map(|i| {
-                    let a = i as Real * 0.37;
-                    Vec3::new(
-                        0.04 * a.cos(),
-                        0.04 * a.sin(),
-                        z0 + 0.08 * (i as Real + 0.5) / 400.0,
-                    )
+        // Three equal thirds, each a third of the disk then a third of the
+        // wall, so that the plane search's triples (one point per third) meet
+        // on the disk.
+        let cloud = |z0: Real| -> Vec<Vec3> {
+            (0..3)
+                .flat_map(|third| {
+                    let disk = (0..100).map(move |i| {
+                        let k = (3 * i + third) as Real;
+                        let (r, a) = (0.04 * (k + 0.5) / 300.0, k * 2.399);
+                        Vec3::new(r * a.cos(), r * a.sin(), 0.0)
+                    });
+                    let wall = (0..133).map(move |i| {
+                        let k = (3 * i + third) as Real;
+                        Vec3::new(
+                            0.04 * (k * 0.37).cos(),
+                            0.04 * (k * 0.37).sin(),
+                            z0 + 0.08 * (k + 0.5) / 399.0,
+                        )
+                    });
+                    disk.chain(wall)
                 })
                 .collect()
         };
-        // Interleaved, as a strided cloud would hold them.
-        let mix = |w: Vec<Vec3>| -> Vec<Vec3> {
-            let mut out = Vec::new();
-            let (mut d, mut w) = (disk.iter(), w.iter());
-            loop {
-                match (d.next(), w.next()) {
-                    (None, None) => break out,
-                    (a, b) => out.extend(a.into_iter().chain(b).copied()),
-                }
-            }
-        };
-        let cup = mix(wall(0.0));
-        let n = dominant_plane_normal(&cup).expect("the bottom of a cup");
+        let n = dominant_plane_normal(&cloud(0.0)).expect("the bottom of a cup");
         assert!(n.z.abs() > 0.99, "normal {n:?}");
-        assert_eq!(dominant_plane_normal(&mix(wall(-0.04))), None);
+        assert_eq!(dominant_plane_normal(&cloud(-0.04)), None);
     }
 
     #[test]

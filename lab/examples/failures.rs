@@ -422,24 +422,11 @@ fn report(what: &str, r: &[&Row]) {
         .filter(|x| x.candidates.iter().any(|c| c.0 && c.1))
         .count();
     println!("  some candidate of the 8 threaded and free: {}", pct(any, n));
-    let mut ms: Vec<f64> = r.iter().map(|x| x.completion_ms).collect();
-    ms.sort_by(f64::total_cmp);
-    if !ms.is_empty() {
-        println!(
-            "  completing the view (ms, while the probe's other trials run): median {:.2}, p90 {:.2}",
-            ms[ms.len() / 2],
-            ms[ms.len() * 9 / 10]
-        );
-    }
-    let mut ms: Vec<f64> = r.iter().filter_map(|x| x.estimate_ms).collect();
-    ms.sort_by(f64::total_cmp);
-    if !ms.is_empty() {
-        println!(
-            "  estimating the frame (ms, while the probe's other trials run): median {:.2}, p90 {:.2}",
-            ms[ms.len() / 2],
-            ms[ms.len() * 9 / 10]
-        );
-    }
+    print_times("completing the view", r.iter().map(|x| x.completion_ms).collect());
+    print_times(
+        "estimating the frame",
+        r.iter().filter_map(|x| x.estimate_ms).collect(),
+    );
     let mut yaw: Vec<Real> = r.iter().filter_map(|x| x.frame_yaw_deg).map(Real::abs).collect();
     yaw.sort_by(Real::total_cmp);
     if !yaw.is_empty() {
@@ -530,4 +517,17 @@ fn report(what: &str, r: &[&Row]) {
         );
     }
     println!("{line}");
+}
+
+/// The median and p90 of `ms`, a step's times (ms) while the probe's other
+/// trials run; nothing when there are none.
+fn print_times(what: &str, mut ms: Vec<f64>) {
+    ms.sort_by(f64::total_cmp);
+    if !ms.is_empty() {
+        println!(
+            "  {what} (ms, while the probe's other trials run): median {:.2}, p90 {:.2}",
+            ms[ms.len() / 2],
+            ms[ms.len() * 9 / 10]
+        );
+    }
 }
