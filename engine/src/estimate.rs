@@ -286,6 +286,22 @@ const PLANE_BAND: Real = 0.0015;
 /// farthest points, for the plane to count as a face of its outside.
 const MAX_PLANE_OVERHANG: Real = 0.003;
 
+/// The cloud's centroid, and at most 512 of its points, evenly strided and
+/// taken about it: what the axis search works on.
+fn working_points(cloud: &[Vec3]) -> (Vec3, Vec<Vec3>) {
+    let centroid = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
+    let stride = (cloud.len() / 512).max(1);
+    (
+        centroid,
+        cloud.iter().step_by(stride).map(|p| *p - centroid).collect(),
+    )
+}
+
+/// The three rounds' spreads (rad) of [`refine`] for the circle's score and
+/// for the profile's thinness.
+const CIRCLE_SPREADS: [Real; 3] = [0.08, 0.02, 0.005];
+const THIN_SPREADS: [Real; 3] = [0.04, 0.01, 0.0025];
+
 /// Estimate the world pose of the mug frame from a world-frame cloud.
 pub fn estimate_mug_pose(cloud: &[Vec3]) -> Result<Pose, EstimateError> {
     let (coarse, radius) = coarse_mug_pose(cloud)?;
@@ -356,13 +372,10 @@ fn coarse_mug_pose(cloud: &[Vec3]) -> Result<(Pose, f64), EstimateError> {
     if cloud.len() < 64 {
         return Err(EstimateError::TooFewPoints(cloud.len()));
     }
-    // Work around the centroid, on at most 512 evenly strided points.
-    let centroid = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
-    let stride = (cloud.len() / 512).max(1);
-    let pts: Vec<Vec3> = cloud.iter().step_by(stride).map(|p| *p - centroid).collect();
+    let (centroid, pts) = working_points(cloud);
     // 1. Coarse search, then three rounds of local refinement.
     let score = |a: Vec3| axis_score(&pts, a).map_or(f64::INFINITY, |s| s.2);
-    let circle_axis = refine(best_of_lattice(&score), [0.08, 0.02, 0.005], &score);
+    let circle_axis = refine(best_of_lattice(&score), CIRCLE_SPREADS, &score);
     // A view from below is mostly the bottom's flat underside: a filled disk
     // fits no circle, and the circle search settles across the axis. The
     // largest plane of the cloud that the cloud lies behind offers its normal
@@ -375,8 +388,8 @@ fn coarse_mug_pose(cloud: &[Vec3]) -> Result<(Pose, f64), EstimateError> {
     let thin = |a: Vec3| profile_cells(&pts, a);
     let best = match dominant_plane_normal(&pts) {
         Some(n) => {
-            let plane_axis = refine(n, [0.04, 0.01, 0.0025], &thin);
-            let circle_thinned = refine(circle_axis, [0.04, 0.01, 0.0025], &thin);
+            let plane_axis = refine(n, THIN_SPREADS, &thin);
+            let circle_thinned = refine(circle_axis, THIN_SPREADS, &thin);
             if thin(plane_axis) < thin(circle_thinned) {
                 plane_axis
             } else {
@@ -597,45 +610,35 @@ mod tests {
                     })
                     .collect();
                 n += 1;
-                let centroid_all = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
-                let stride_all = (cloud.len() / 512).max(1);
-                let pts_all: Vec<Vec3> = cloud
-                    .iter()
-                    .step_by(stride_all)
-                    .map(|p| *p - centroid_all)
-                    .collect();
-                if let Some(nrm) = dominant_plane_normal(&pts_all) {
-                    let true_axis = truth.rotation * Vec3::Z;
-                    let thin = |a: Vec3| profile_cells(&pts_all, a);
-                    let score = |a: Vec3| axis_score(&pts_all, a).map_or(f64::INFINITY, |s| s.2);
-                    let pa = refine(nrm, [0.04, 0.01, 0.0025], &thin);
-                    let ca = refine(best_of_lattice(&score), [0.08, 0.02, 0.005], &score);
-                    let err = |a: Vec3| {
-                        let d = a.angle_between(true_axis).to_degrees();
-                        d.min(180.0 - d)
-                    };
-                    println!(
-                        "PLANE plane {:.0}° cells {:.3} rms {:.1} | circle {:.0}° cells {:.3} rms {:.1}",
-                        err(pa),
-                        thin(pa),
-                        score(pa) * 1e3,
-                        err(ca),
-                        thin(ca),
-                        score(ca) * 1e3
-                    );
-                }
-                let centroid = cloud.iter().copied().sum::<Vec3>() / cloud.len() as Real;
-                let stride = (cloud.len() / 512).max(1);
-                let pts: Vec<Vec3> = cloud.iter().step_by(stride).map(|p| *p - centroid).collect();
+                let (_, pts) = working_points(&cloud);
                 let true_axis = truth.rotation * Vec3::Z;
                 let elev = (eye - mug.rays.centre()).normalize().z.asin().to_degrees();
+                let score = |a: Vec3| axis_score(&pts, a).map_or(f64::INFINITY, |s| s.2);
+                let thin = |a: Vec3| profile_cells(&pts, a);
+                let err = |a: Vec3| {
+                    let d = a.angle_between(true_axis).to_degrees();
+                    d.min(180.0 - d)
+                };
+                let circle = refine(best_of_lattice(&score), CIRCLE_SPREADS, &score);
+                if let Some(nrm) = dominant_plane_normal(&pts) {
+                    let plane = refine(nrm, THIN_SPREADS, &thin);
+                    println!(
+                        "PLANE plane {:.0}° cells {:.3} rms {:.1} | circle {:.0}° cells {:.3} rms {:.1}",
+                        err(plane),
+                        thin(plane),
+                        score(plane) * 1e3,
+                        err(circle),
+                        thin(circle),
+                        score(circle) * 1e3
+                    );
+                }
                 let describe = |a: Vec3| {
                     let s = axis_score(&pts, a);
                     format!(
                         "R {:.1} mm rms {:.2} mm cells {:.3}",
                         s.map_or(f64::NAN, |s| s.1 * 1e3),
                         s.map_or(f64::NAN, |s| s.2 * 1e3),
-                        profile_cells(&pts, a)
+                        thin(a)
                     )
                 };
                 match estimate_mug_pose(&cloud) {
@@ -649,12 +652,8 @@ mod tests {
                         errors.push(g);
                         if a > 45.0 && a < 135.0 {
                             across += 1;
-                            let score = |a: Vec3| axis_score(&pts, a).map_or(f64::INFINITY, |s| s.2);
-                            let circle = refine(best_of_lattice(&score), [0.08, 0.02, 0.005], &score);
-                            let off = circle.angle_between(true_axis).to_degrees();
-                            let starts = [format!("{:.0}° {}", off.min(180.0 - off), describe(circle))];
                             println!(
-                                "ACROSS elev {elev:.0}° axis {a:.0}°: chosen {} | true {} | plane {} | circle {}",
+                                "ACROSS elev {elev:.0}° axis {a:.0}°: chosen {} | true {} | plane {} | circle {:.0}° {}",
                                 describe(est.rotation * Vec3::Z),
                                 describe(true_axis),
                                 largest_plane(&pts).map_or("none".to_string(), |(nrm, a)| {
@@ -674,7 +673,8 @@ mod tests {
                                         depth.iter().copied().fold(Real::NEG_INFINITY, Real::max) * 1e3
                                     )
                                 }),
-                                starts.join(" ; ")
+                                err(circle),
+                                describe(circle)
                             );
                         } else if a >= 135.0 {
                             swapped += 1;
